@@ -206,8 +206,11 @@ def start_report(reference, machine: Machine, plant, u_c_V: np.ndarray, window_s
             q[k] = qk
             rprev = R[k]
         s0 = pa.lugre.sigma0_V_per_rad if pa.lugre is not None else 0.0
+        moving = np.flatnonzero(np.diff(R) != 0.0)
         for s, _ in split_at_rests(R, cfg)[1:]:
             go = s + cfg.n_p                   # the first sample that moves again
+            stop = int(moving[moving < s][-1]) + 1 if np.any(moving < s) else 0
+            last_dir = int(np.sign(R[stop] - R[stop - 1])) if stop > 0 else 0
             lo, hi = go, min(go + n_w, len(R))
             e_m = (R - model.position_mm) * 1e3
             e_p = resp.error_um[:, j]
@@ -215,6 +218,11 @@ def start_report(reference, machine: Machine, plant, u_c_V: np.ndarray, window_s
             kp = lo + int(np.argmax(np.abs(e_p[lo:hi])))
             row = {"axis": a, "t_s": round(go * Ts, 3),
                    "direction": int(np.sign(R[min(go + 50, len(R) - 1)] - R[go])),
+                   "last_direction": last_dir, "rest_s": round((go - stop) * Ts, 3),
+                   "at_stop": {k: {"d_V": float(dd[min(stop + i, len(R) - 1)]),
+                                   "u_c_V": float(u_c_V[min(stop + i, len(R) - 1), j])}
+                               for k, i, dd in (("model", 20, model.friction_V),
+                                                ("plant", 20, resp.friction_V[:, j]))},
                    "model": {"e_um": e_m[s], "q_V": model.q_V[s - 1], "d_V": model.friction_V[s - 1]},
                    "plant": {"e_um": e_p[s], "q_V": q[s - 1], "d_V": resp.friction_V[s - 1, j],
                              "z_um": (resp.friction_V[s - 1, j] / s0 * m.rg_mm_per_rad * 1e3
@@ -224,7 +232,13 @@ def start_report(reference, machine: Machine, plant, u_c_V: np.ndarray, window_s
                              "u_c_V": u_c_V[kp, j]}}
             rows.append(row)
             md, pl, af = row["model"], row["plant"], row["after"]
-            log(f"  {a} t={row['t_s']:7.3f} dir {row['direction']:+d} | model e {md['e_um']:6.2f} "
+            st = row["at_stop"]
+            log(f"  {a} t={row['t_s']:7.3f} rest {row['rest_s']:5.2f} s dir {row['last_direction']:+d}"
+                f"{row['direction']:+d} | stop+20: u_c {st['model']['u_c_V']:+.3f} model d "
+                f"{st['model']['d_V']:+.3f} plant d {st['plant']['d_V']:+.3f} | in the rest: "
+                f"u_c {u_c_V[stop:s, j].min():+.3f}..{u_c_V[stop:s, j].max():+.3f} plant q "
+                f"{q[stop:s].min():+.3f}..{q[stop:s].max():+.3f}")
+            log(f"      model e {md['e_um']:6.2f} "
                 f"q {md['q_V']:+.3f} d {md['d_V']:+.3f} | plant e {pl['e_um']:6.2f} q {pl['q_V']:+.3f} "
                 f"d {pl['d_V']:+.3f} z {pl['z_um']:+.2f} um | after: model {af['model_max_um']:+6.1f} "
                 f"@{af['model_at_ms']} ms, plant {af['plant_max_um']:+6.1f} @{af['plant_at_ms']} ms "

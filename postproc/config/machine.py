@@ -156,6 +156,10 @@ class NmpfpConfig:
     # µm² per V², weight of u_c² where the axis' reference stands still (postproc.nmpfp.predict);
     # the model is indifferent there (eq. 7 sticks), a real drive creeps: on by default
     rest_weight: float = 1.0
+    # Start states after a long rest whose errors the cost averages (postproc.nmpfp.compensate
+    # .start_scenarios): "model" (the model's own rest state, eq. 7's rigid stick) or h, the
+    # drive settled on R with its integrator holding h × the Coulomb level of its last motion.
+    start_scenarios: tuple[str | float, ...] = ("model",)
 
 
 @dataclass(frozen=True)
@@ -312,6 +316,21 @@ def _friction_scales(s: Section, key: str) -> tuple[float, ...]:
     return out
 
 
+def _start_scenarios(s: Section, key: str) -> tuple[str | float, ...]:
+    """``nmpfp.start_scenarios``: 1 to 5 distinct entries, each "model" or a number in [-1, 1]."""
+    v = s.raw(key, ["model"])
+    ok = isinstance(v, (list, tuple)) and 1 <= len(v) <= 5 and all(
+        c == "model" or numbers_in([c], 1, -1.0, 1.0) for c in v)
+    if not ok:
+        raise MachineFileError("must be a list of 1 to 5 entries, each 'model' (the model's "
+                               "rest state) or a number in [-1, 1] (settled, the integrator "
+                               "holding that share of the last Coulomb level)",
+                               s.file, s.key(key), v)
+    out = tuple(c if c == "model" else float(c) for c in v)
+    check(len(set(out)) == len(out), "entries must be distinct", s.file, s.key(key), v)
+    return out
+
+
 def _nmpfp(s: Section) -> NmpfpConfig:
     n = NmpfpConfig(
         n_p=s.integer("n_p", at_least=1, at_most=1000),
@@ -329,6 +348,7 @@ def _nmpfp(s: Section) -> NmpfpConfig:
         friction_scales_levels=s.string("friction_scales_levels", "all"),
         input_weight=s.number("input_weight", 0.0, within=(0.0, 1e6)),
         rest_weight=s.number("rest_weight", 1.0, within=(0.0, 1e6)),
+        start_scenarios=_start_scenarios(s, "start_scenarios"),
     )
     check(n.friction_scales_levels in ("all", "static"), "must be 'all' or 'static'", s.file,
            s.key("friction_scales_levels"), n.friction_scales_levels)

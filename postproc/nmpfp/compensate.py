@@ -102,13 +102,15 @@ def split_at_rests(R_mm: np.ndarray, cfg: NmpfpConfig) -> list[tuple[int, int]]:
 _QP_CACHE: dict = {}
 
 
-def _qp_for(solver: str, cfg: NmpfpConfig, M: np.ndarray):
+def _qp_for(solver: str, cfg: NmpfpConfig, M: np.ndarray, m: int | None = None):
     """One subproblem per thread, axis and configuration (cvxpy compiles it once).
 
     Per thread, not per process: a subproblem holds its parameter values while it is
     solved, and a threaded executor (a Dask worker's threads) would otherwise race on it.
+    ``m``: the models of the cost (the friction scales by default; times the start
+    scenarios of a chunk that starts from them).
     """
-    m = len(cfg.friction_scales)
+    m = len(cfg.friction_scales) if m is None else m
     weighted = cfg.input_weight > 0 or cfg.rest_weight > 0
     key = (threading.get_ident(), solver, cfg.n_p, cfg.n_c, cfg.prox_weight, cfg.du_max_V, m,
            weighted, M.tobytes())
@@ -186,10 +188,11 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
         Carried into the result to place it.
     ramp_end : bool
         Bring u_c back to zero at the chunk's end (another chunk follows).
-    x0 : (4,) or (m, 4) ndarray, optional
+    x0 : (4,) or (m, 4) or (k·m, 4) ndarray, optional
         Actual state [P, ω, q(-1), R(-1)] at the chunk's start (u_c = 0 there), one row
-        per friction model of ``cfg.friction_scales``; at rest on R(0) by default. The
-        ideal system (9) is always taken at rest on R(0).
+        per friction model of ``cfg.friction_scales``, or one such block per start
+        scenario (:func:`start_scenarios`; the cost then averages over all k·m); at rest on
+        R(0) by default. The ideal system (9) is always taken at rest on R(0).
 
     Returns
     -------
@@ -198,12 +201,15 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
     n_p, n_c, n_a = cfg.n_p, cfg.n_c, cfg.n_apply
     L = R_mm.shape[0]
     pred = Predictor.from_model(model, cfg)
+    if x0 is not None and np.ndim(x0) == 2 and np.shape(x0)[0] > pred.n_models:
+        pred = pred.with_start_scenarios(np.shape(x0)[0] // pred.n_models,
+                                         _nominal_scenario(cfg.start_scenarios))
     if solver == NLP_SOLVER:
         from postproc.nmpfp.nlp import solve_window_nlp as solve
         qp = None
     else:
         from postproc.nmpfp.scp import solve_window as solve
-        qp = _qp_for(solver, cfg, pred.M)
+        qp = _qp_for(solver, cfg, pred.M, pred.n_models)
     # R held after the chunk's end so that every horizon is defined
     R_pad = np.concatenate([R_mm, np.full(n_p + n_a, R_mm[-1])])
     x_start = initial_state(R_mm[0])
@@ -287,6 +293,58 @@ def _start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: n
                      for i, f in enumerate(cfg.friction_scales)])
 
 
+def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisModel,
+                    cfg: NmpfpConfig) -> np.ndarray:
+    """Plausible states of the drive where it starts again after a long rest (a chunk start).
+
+    The model's own rest state comes from eq. (7)'s rigid stick: whatever the integrator
+    holds when the axis sticks it keeps for the whole rest, and a position error left at
+    the stop winds it up. A real drive creeps under that load (pre-sliding) and hunts under
+    quantization, so its integrator ends elsewhere: between holding part of the friction of
+    its last motion and nothing. Each entry of ``cfg.start_scenarios`` is one state:
+
+    * ``"model"``: ``x``, the model's own;
+    * h: settled on the reference, [R(s-1), 0, h·d_c, R(s-1)], d_c the Coulomb level of
+      eq. (7) in the direction of the axis' last motion before s (of each friction model).
+
+    Parameters
+    ----------
+    x : (m, 4) ndarray or None
+        The model's states [P, ω, q(s-1), R(s-1)], one per friction model (needed only
+        with a ``"model"`` entry).
+    R_mm : (N,) ndarray
+        The axis' whole reference.
+    s : int
+        The chunk's first sample.
+    model : AxisModel
+    cfg : NmpfpConfig
+
+    Returns
+    -------
+    (k·m, 4) ndarray
+        Entry after entry, each an (m, 4) block.
+    """
+    fps = Predictor.from_model(model, cfg).fps
+    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
+    last = float(np.sign(R_mm[moved[-1] + 1] - R_mm[moved[-1]])) if moved.size else 0.0
+    dc = np.where(last > 0, fps[:, 2], np.where(last < 0, fps[:, 3], 0.0))     # eq. (7)
+    blocks = []
+    for e in cfg.start_scenarios:
+        if e == "model":
+            blocks.append(np.atleast_2d(np.asarray(x, dtype=float)))
+        else:
+            b = np.zeros((fps.shape[0], 4))
+            b[:, 0] = b[:, 3] = R_mm[s - 1]
+            b[:, 2] = e * dc
+            blocks.append(b)
+    return np.concatenate(blocks)
+
+
+def _nominal_scenario(entries: tuple) -> int:
+    """The scenario whose state the predictor calls nominal: the model's own, else the first."""
+    return entries.index("model") if "model" in entries else 0
+
+
 def _settled(x: np.ndarray, R_s: float) -> bool:
     return (abs(x[0] - R_s) <= SETTLED_TOL[0] and abs(x[1]) <= SETTLED_TOL[1]
             and abs(x[2]) <= SETTLED_TOL[2])
@@ -335,13 +393,19 @@ def compensate(reference: Reference, machine: Machine, *,
     models = machine_models(machine)
     R = np.asarray(reference.position_mm, dtype=float)
     n = R.shape[0]
+    scen = cfg.start_scenarios
+    # settled scenarios depend on the reference only: known before any chunk is solved
+    ahead = scen != ("model",) and "model" not in scen
     tasks = []
     for j, m in enumerate(models):
         for s, e in split_at_rests(R[:, j], cfg):
             # every chunk ends on u_c = 0, the last one too: a controller's table stops
             # there, and a jump to zero would step the drive by more than Δū
-            tasks.append((m, cfg, R[s:e, j].copy(), solver, j, s, True,
-                          None if x0 is None or s > 0 else np.asarray(x0[j], dtype=float)))
+            if s == 0:
+                xs = None if x0 is None else np.asarray(x0[j], dtype=float)
+            else:
+                xs = start_scenarios(None, R[:, j], s, m, cfg) if ahead else None
+            tasks.append((m, cfg, R[s:e, j].copy(), solver, j, s, True, xs))
     t0 = time.perf_counter()
     results: list[ChunkResult] = []
     own = None
@@ -359,18 +423,21 @@ def compensate(reference: Reference, machine: Machine, *,
                 if progress is not None:
                     progress(i + 1, len(tasks))
             results = [f.result() for f in futures]
-        # chunks were solved as if each began at rest; where the actual state at a cut
-        # (known only now) is not settled, solve that chunk again from it, in order
+        # chunks were solved as if each began at rest (or from the settled scenarios); where
+        # the model's state at a cut (known only now) matters, solve that chunk again from
+        # it, in order: when it is not settled, or always when it is one of the scenarios
         u_c = np.zeros((n, 3))
         for r in results:
             u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
         resolved = 0
         for i, t in enumerate(tasks):
             m, _, Rc, _, j, s, ramp_end, _ = t
-            if s == 0:
+            if s == 0 or ahead:
                 continue
             x = _start_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j])
-            if all(_settled(xi, R[s, j]) for xi in x):
+            if scen != ("model",):
+                x = start_scenarios(x, R[:, j], s, m, cfg)
+            elif all(_settled(xi, R[s, j]) for xi in x):
                 continue
             t2 = t[:7] + (x,)
             r = _task(t2) if executor is None else executor.submit(_task, t2).result()

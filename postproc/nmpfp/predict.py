@@ -65,7 +65,7 @@ u_c is planned from it).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -126,6 +126,19 @@ class Predictor:
                    fp=fps[nominal].copy(), n_p=cfg.n_p, n_c=cfg.n_c, du_max_V=cfg.du_max_V,
                    fps=fps, nominal=nominal, input_weight=cfg.input_weight,
                    rest_weight=cfg.rest_weight)
+
+    def with_start_scenarios(self, k: int, nominal_scenario: int = 0) -> "Predictor":
+        """This predictor with every friction model repeated for ``k`` start states.
+
+        Row ``i·m + j`` of the new ``fps`` is start scenario i with friction model j (m the
+        models of ``fps``), so a (k·m, 4) state stacks the scenarios' (m, 4) states; the
+        nominal row is scenario ``nominal_scenario`` with the nominal friction.
+        """
+        if k == 1:
+            return self
+        m = self.n_models
+        return replace(self, fps=np.tile(self.fps, (k, 1)),
+                       nominal=nominal_scenario * m + self.nominal)
 
     @property
     def n_models(self) -> int:

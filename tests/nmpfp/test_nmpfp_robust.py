@@ -287,3 +287,61 @@ def test_friction_scales_levels_validated():
     with pytest.raises(MachineFileError, match=r"nmpfp\.friction_scales_levels.*'all' or "
                                                r"'static'.*'coulomb'"):
         parse_machine(raw, "m.yaml")
+
+
+# --------------------------------------------------------------------------- start scenarios
+def test_start_scenarios_are_the_models_state_and_settled_held_levels():
+    from postproc.nmpfp.compensate import start_scenarios
+    cfg = dataclasses.replace(CFG3, start_scenarios=("model", 0.0, 0.5))
+    R = np.concatenate([np.zeros(10), np.linspace(0.0, -0.2, 50), np.full(400, -0.2)])
+    s = 300
+    x = np.array([[-0.2 + 1e-3 * i, 0.0, 0.3 + 0.1 * i, -0.2] for i in range(3)])
+    xs = start_scenarios(x, R, s, MODELS[0], cfg)
+    assert xs.shape == (9, 4)
+    np.testing.assert_array_equal(xs[:3], x)                       # "model": its own state
+    dc_neg = Predictor.from_model(MODELS[0], cfg).fps[:, 3]        # the last motion went −
+    assert np.all(dc_neg < 0)
+    for b, h in ((1, 0.0), (2, 0.5)):
+        blk = xs[3 * b:3 * b + 3]
+        np.testing.assert_array_equal(blk[:, [0, 1, 3]], [[-0.2, 0.0, -0.2]] * 3)
+        np.testing.assert_allclose(blk[:, 2], h * dc_neg)
+    # after a motion in + the held level is d_c+; without a "model" entry x is not needed
+    xs_up = start_scenarios(None, -R, s, MODELS[0], dataclasses.replace(cfg,
+                                                                        start_scenarios=(0.5,)))
+    np.testing.assert_allclose(xs_up[:, 2], 0.5 * Predictor.from_model(MODELS[0], cfg).fps[:, 2])
+
+
+@pytest.mark.parametrize("axis", [0, 2])
+def test_scenario_predictor_stacks_each_start_state(axis):
+    k = 250
+    x_a = window(axis, k)[0]
+    _, Rw, Ps = window(axis, k)
+    x_b = x_a.copy()
+    x_b[2] += 0.3                                   # the same drive, its integrator elsewhere
+    z = np.random.default_rng(axis).uniform(-1, 1, CFG1.n_c)
+    p1 = Predictor.from_model(MODELS[axis], CFG1)
+    p2 = p1.with_start_scenarios(2, nominal_scenario=1)
+    assert p2.n_models == 2 and p2.nominal == 1 and p1.with_start_scenarios(1) is p1
+    E2 = p2.errors(np.array([x_a, x_b]), 0.1, Rw, Ps, z)
+    for i, x in enumerate((x_a, x_b)):
+        np.testing.assert_allclose(E2[i * CFG1.n_p:(i + 1) * CFG1.n_p],
+                                   p1.errors(x, 0.1, Rw, Ps, z) / np.sqrt(2), rtol=1e-12,
+                                   atol=1e-12)
+    assert np.abs(E2[:CFG1.n_p] - E2[CFG1.n_p:]).max() > 1e-3
+
+
+@pytest.mark.parametrize("value, word", [([], "1 to 5"), (["model", "model"], "distinct"),
+                                         ([1.5], "list"), (["rest"], "list"), ("model", "list"),
+                                         ([True], "list")])
+def test_start_scenarios_validated(value, word):
+    raw = copy.deepcopy(MACHINE.raw)
+    raw["nmpfp"]["start_scenarios"] = value
+    with pytest.raises(MachineFileError, match=word) as info:
+        parse_machine(raw, "m.yaml")
+    assert "nmpfp.start_scenarios" in str(info.value)
+
+
+def test_start_scenarios_key_reads_model_and_numbers():
+    raw = copy.deepcopy(MACHINE.raw)
+    raw["nmpfp"]["start_scenarios"] = ["model", 0, 0.5]
+    assert parse_machine(raw, "m.yaml").nmpfp.start_scenarios == ("model", 0.0, 0.5)
