@@ -171,7 +171,8 @@ def feedforward_target(model: AxisModel, omega_rad_s: np.ndarray, u_V: np.ndarra
 
 def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: str,
                 axis: int = 0, start: int = 0, ramp_end: bool = False,
-                x0: np.ndarray | None = None) -> ChunkResult:
+                x0: np.ndarray | None = None,
+                target_offset_mm: np.ndarray | None = None) -> ChunkResult:
     """Receding-horizon NMPFP over one chunk of one axis, starting at rest on R(0).
 
     Parameters
@@ -190,6 +191,11 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
         Actual state [P, ω, q(-1), R(-1)] at the chunk's start (u_c = 0 there), one row
         per friction model of ``cfg.friction_scales``; at rest on R(0) by default. The
         ideal system (9) is always taken at rest on R(0).
+    target_offset_mm : (L,) ndarray, optional
+        o(k), added to the cost's residual: the windows minimise ‖1e3·(P − P* + o)‖², i.e.
+        drive the model towards P* − o (e.g. o = a measured run's P_meas − P_model, the
+        error the model does not see; :mod:`postproc.refine`). The controller's
+        reference R is unchanged. None: o = 0, eq. (14).
 
     Returns
     -------
@@ -209,6 +215,12 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
     x_start = initial_state(R_mm[0])
     Pstar, w_star, u_star = step.simulate(model.packed, None, R_pad, np.zeros_like(R_pad),
                                           x_start)[:3]                      # eq. (9)
+    if target_offset_mm is not None:
+        # the cost's target P* − o, held after the chunk's end like R
+        o = np.asarray(target_offset_mm, dtype=float)
+        if o.shape != (L,):
+            raise ValueError(f"target_offset_mm has shape {o.shape}, expected ({L},)")
+        Pstar = Pstar - np.concatenate([o, np.full(n_p + n_a, o[-1])])
     # second start point for every window: rate-limited tracking of the exact inverse
     uc_ff = np.concatenate([feedforward_target(model, w_star, u_star), np.zeros(n_c + 1)])
     # and constant levels: break away (or brake) either way, or release
@@ -259,8 +271,8 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
 
 
 def _task(args) -> ChunkResult:
-    model, cfg, R, solver, axis, start, ramp_end, x0 = args
-    return solve_chunk(model, cfg, R, solver, axis, start, ramp_end, x0)
+    model, cfg, R, solver, axis, start, ramp_end, x0, offset = args
+    return solve_chunk(model, cfg, R, solver, axis, start, ramp_end, x0, offset)
 
 
 #: A chunk may start from the rest state only if the actual state there is this close to
@@ -295,7 +307,8 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
 def compensate(reference: Reference, machine: Machine, *,
                executor: cf.Executor | None = None, jobs: int = 1, solver: str = "clarabel",
                progress: Callable[[int, int], None] | None = None,
-               x0: np.ndarray | None = None) -> Compensation:
+               x0: np.ndarray | None = None,
+               target_offset_mm: np.ndarray | None = None) -> Compensation:
     """NMPFP friction pre-compensation of a whole reference, eqs. (11)-(18).
 
     Parameters
@@ -318,6 +331,9 @@ def compensate(reference: Reference, machine: Machine, *,
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
         from earlier motion, :func:`_start_states`); at rest on R(0) by default.
+    target_offset_mm : (N, 3) ndarray, optional
+        Offset o added to the cost's residual, per axis (:func:`solve_chunk`); the
+        reported errors stay those of the nominal model. None: eq. (14).
 
     Returns
     -------
@@ -335,13 +351,18 @@ def compensate(reference: Reference, machine: Machine, *,
     models = machine_models(machine)
     R = np.asarray(reference.position_mm, dtype=float)
     n = R.shape[0]
+    if target_offset_mm is not None and np.shape(target_offset_mm) != (n, 3):
+        raise ValueError(f"target_offset_mm has shape {np.shape(target_offset_mm)}, "
+                         f"expected ({n}, 3)")
     tasks = []
     for j, m in enumerate(models):
         for s, e in split_at_rests(R[:, j], cfg):
             # every chunk ends on u_c = 0, the last one too: a controller's table stops
             # there, and a jump to zero would step the drive by more than Δū
             tasks.append((m, cfg, R[s:e, j].copy(), solver, j, s, True,
-                          None if x0 is None or s > 0 else np.asarray(x0[j], dtype=float)))
+                          None if x0 is None or s > 0 else np.asarray(x0[j], dtype=float),
+                          None if target_offset_mm is None
+                          else np.asarray(target_offset_mm, dtype=float)[s:e, j].copy()))
     t0 = time.perf_counter()
     results: list[ChunkResult] = []
     own = None
@@ -366,13 +387,13 @@ def compensate(reference: Reference, machine: Machine, *,
             u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
         resolved = 0
         for i, t in enumerate(tasks):
-            m, _, Rc, _, j, s, ramp_end, _ = t
+            m, _, Rc, _, j, s, ramp_end, _, _ = t
             if s == 0:
                 continue
             x = _start_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j])
             if all(_settled(xi, R[s, j]) for xi in x):
                 continue
-            t2 = t[:7] + (x,)
+            t2 = t[:7] + (x,) + t[8:]
             r = _task(t2) if executor is None else executor.submit(_task, t2).result()
             results[i] = r
             u_c[s:s + r.u_c_V.shape[0], j] = r.u_c_V

@@ -364,3 +364,26 @@ def test_polish_never_raises_the_window_cost():
         assert b.cost_um2 <= a.cost_um2 and np.all(np.abs(b.z) <= 1.0)
         gained += b.cost_um2 < a.cost_um2
     assert gained >= 1
+
+
+def test_target_offset_moves_the_cost_target_and_zero_changes_nothing():
+    """o = 0 is eq. (14) bit for bit; o = P_plant − P_model of a run (a plant with 30 %
+    more friction than the model) makes the next run on that plant track better."""
+    ref = short_reference()
+    a = compensate(ref, MACHINE, solver="piqp")
+    b = compensate(ref, MACHINE, solver="piqp", target_offset_mm=np.zeros((len(ref), 3)))
+    np.testing.assert_array_equal(a.u_c_V, b.u_c_V)
+    plant = [dataclasses.replace(m, friction=m.friction.scaled(1.3, False)) for m in MODELS]
+    R = ref.position_mm
+    o = np.column_stack([simulate_axis(p, R[:, j], a.u_c_V[:, j]).position_mm
+                         - simulate_axis(m, R[:, j], a.u_c_V[:, j]).position_mm
+                         for j, (p, m) in enumerate(zip(plant, MODELS))])
+    c = compensate(ref, MACHINE, solver="piqp", target_offset_mm=o)
+    before = np.array([np.abs(R[:, j] - simulate_axis(p, R[:, j], a.u_c_V[:, j]).position_mm).max()
+                       for j, p in enumerate(plant)])
+    after = np.array([np.abs(R[:, j] - simulate_axis(p, R[:, j], c.u_c_V[:, j]).position_mm).max()
+                      for j, p in enumerate(plant)])
+    assert np.all(after < 0.8 * before), (before, after)
+    assert np.abs(np.diff(c.u_c_V, axis=0)).max() <= CFG.du_max_V + 1e-9
+    with pytest.raises(ValueError, match="target_offset_mm"):
+        compensate(ref, MACHINE, target_offset_mm=np.zeros((3, 3)))
