@@ -379,10 +379,25 @@ def _controller_output(s: Section) -> ControllerOutput:
         value = s.raw(key)
         if not isinstance(value, dict):
             raise MachineFileError("writer options must be a mapping", s.file, s.key(key), value)
-        # Writer-specific keys are validated by the writer itself, against its own schema.
+        # Writer-specific keys are validated by the writer itself, against its own schema;
+        # a file the options name (the LinuxCNC INI) is resolved and checked here, at load.
         options[key] = dict(value)
+        if key == "linuxcnc" and "ini" in value:
+            options[key]["ini"] = _existing_file(s, f"{key}.ini", value["ini"])
     s.finish()
     return ControllerOutput(writers=tuple(writers), options=options)
+
+
+def _existing_file(s: Section, key: str, value: Any) -> str:
+    """A path in the machine file, absolute against the machine file's folder; must exist."""
+    if not isinstance(value, str) or not value.strip():
+        raise MachineFileError("must be a file path", s.file, s.key(key), value)
+    path = Path(value).expanduser()
+    if not path.is_absolute() and s.file and s.file != "<machine>":
+        path = Path(s.file).resolve().parent / path
+    if not path.is_file():
+        raise MachineFileError(f"no such file ({path})", s.file, s.key(key), value)
+    return str(path)
 
 
 def _gcode(s: Section) -> GCodeConfig:

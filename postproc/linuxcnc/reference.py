@@ -35,6 +35,7 @@ import numpy as np
 from postproc.canon import Compensation, Reference
 from postproc.errors import InputError
 from postproc.linuxcnc import hal as lhal
+from postproc.linuxcnc import ini as lini
 from postproc.linuxcnc import program as lprog
 from postproc.linuxcnc.run import Recording, linuxcnc_version, run_copy
 from postproc.config import Machine
@@ -148,6 +149,7 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
     program_path = Path(program_path)
     source = lprog.read_source(program_path)
     segs = lprog.segments(read_program(program_path, machine))
+    user_ini = user_ini_of(opts, machine)      # refused before LinuxCNC is even looked for
     version = linuxcnc_version()
     stem = program_path.stem
     files = copy_files(source, segs, stem, [np.zeros((0, 3))] * len(segs),
@@ -155,15 +157,18 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
                                               "Z": "pid.2.bias"}},
                        f"{stem}.stream")
     # keyed by what LinuxCNC runs: the copy and the HAL file themselves (so any change of
-    # their rules invalidates it), the machine file and LinuxCNC's version
-    key = hashlib.sha256(json.dumps({
+    # their rules invalidates it), the machine file, the user's INI and LinuxCNC's version
+    key_parts = {
         "format": CACHE_FORMAT, "version": version,
         "copy": hashlib.sha256(files[f"{stem}.linuxcnc.ngc"].encode(
             "utf-8", "surrogateescape")).hexdigest(),
         "hal": hashlib.sha256(files[f"{stem}.hal"].encode()).hexdigest(),
         "machine": hashlib.sha256(Path(machine.source).read_bytes()).hexdigest()
         if machine.source and Path(machine.source).exists() else machine.name,
-    }, sort_keys=True).encode()).hexdigest()[:32]
+    }
+    if user_ini is not None:
+        key_parts["ini"] = ini_key(user_ini, opts["ini_hal"])
+    key = hashlib.sha256(json.dumps(key_parts, sort_keys=True).encode()).hexdigest()[:32]
     cache = _cache_dir() / f"{key}.npz"
     rec = _load(cache, machine.sample_period_s) if use_cache else None
     cached = rec is not None
@@ -175,9 +180,35 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
     if rec is None:
         rec = run_copy(run_files(files, stem), f"{stem}.linuxcnc.ngc", machine,
                        max(4, opts["digital_out"] + 1), expected_s=expected_s,
-                       progress=progress)
+                       progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"])
         _save(cache, rec)
     return from_recording(rec, source, segs, program_path, cached)
+
+
+def user_ini_of(opts: dict[str, Any], machine: Machine) -> lini.UserIni | None:
+    """The user's INI named in ``controller.linuxcnc.ini``, checked against ``machine``."""
+    if not opts.get("ini"):
+        return None
+    ini = lini.read_ini(opts["ini"])
+    lini.check_against(ini, machine)
+    return ini
+
+
+def ini_key(ini: lini.UserIni, ini_hal: str) -> dict[str, str]:
+    """What of the user's configuration the run depends on: the INI, and its HAL files
+    when they run (``LIB:`` files belong to the LinuxCNC version, already in the key)."""
+    out = {"text": hashlib.sha256(ini.text.encode("utf-8", "surrogateescape")).hexdigest(),
+           "hal": ini_hal}
+    if ini_hal == "user":
+        for i, h in enumerate(ini.all("HAL", "HALFILE")):
+            if not h.startswith("LIB:"):
+                p = Path(h) if Path(h).is_absolute() else ini.folder / h
+                try:
+                    out[f"halfile{i}"] = hashlib.sha256(p.read_bytes()).hexdigest()
+                except OSError as exc:
+                    raise lini.IniError(f"[HAL]HALFILE = {h}: {exc.strerror}", ini.path) \
+                        from None
+    return out
 
 
 def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
@@ -311,7 +342,10 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
     comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
                                progress=Progress("NMPFP", quiet))
+    opts = options(machine)
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
+            "configuration": (f"{opts['ini']} (HAL: {opts['ini_hal']})" if opts["ini"]
+                              else "simulator made from the machine file"),
             "duration_s": round(float(cref.reference.t_s[-1]), 6),
             "planner_duration_s": round(float(planned.t_s[-1]), 6),
             "segments": cref.segments.tolist()}

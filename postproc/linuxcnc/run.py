@@ -29,7 +29,9 @@ from typing import Callable
 import numpy as np
 
 from postproc.errors import InputError
+from postproc.linuxcnc import ini as lini
 from postproc.linuxcnc import sim
+from postproc.linuxcnc.ini import UserIni
 from postproc.config import Machine
 
 DRIVER_NAME = "postproc-linuxcnc-driver"
@@ -109,7 +111,8 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
              num_dio: int, *, expected_s: float,
              progress: Callable[[float, float], None] | None = None,
              keep: Path | None = None, abort_after_s: float | None = None,
-             time_scale: int = 1) -> Recording:
+             time_scale: int = 1, user_ini: UserIni | None = None,
+             ini_hal: str = "sim") -> Recording:
     """Run ``program_name`` (one of ``files``) in a fresh headless LinuxCNC simulator.
 
     Parameters
@@ -133,6 +136,11 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
     time_scale : int
         Run the motion this many times faster (see :func:`sim.ini_text`); each servo period
         is still one sample at ``machine.sample_period_s``.
+    user_ini : UserIni, optional
+        Run with the motion settings of the user's INI (checked against ``machine``,
+        :mod:`postproc.linuxcnc.ini`) instead of the simulator made from ``machine``.
+    ini_hal : str
+        With ``user_ini``: ``sim`` (postproc's loop-back joints) or ``user`` (its HAL files).
 
     Returns
     -------
@@ -157,9 +165,17 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
         driver = Path(__file__).with_name("driver.py").read_text()
         (work / DRIVER_NAME).write_text(driver)
         (work / DRIVER_NAME).chmod(0o755)
-        (work / "postproc.ini").write_text(sim.ini_text(
-            machine, DRIVER_NAME, ["sim.hal", "stream.hal", "record.hal"], str(work),
-            time_scale))
+        ours = ["stream.hal", "record.hal"]
+        if user_ini is None:
+            ini = sim.ini_text(machine, DRIVER_NAME, ["sim.hal", *ours], str(work), time_scale)
+        else:
+            if time_scale != 1:
+                raise LinuxCNCError("time_scale needs the simulator made from the machine "
+                                    "file, not the user's INI")
+            ini = lini.run_ini_text(user_ini, machine, DRIVER_NAME,
+                                    (["sim.hal"] if ini_hal == "sim" else []) + ours,
+                                    str(work), ini_hal)
+        (work / "postproc.ini").write_text(ini)
         (work / "sim.hal").write_text(sim.sim_hal_text(machine, num_dio))
         (work / "record.hal").write_text(sim.record_hal_text(16384))
         (work / "sim.var").write_text(sim.var_text(machine))

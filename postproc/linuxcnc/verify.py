@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from postproc.canon import Compensation
-from postproc.linuxcnc.reference import ControllerReference, from_recording, run_files
+from postproc.linuxcnc.reference import (ControllerReference, from_recording, run_files,
+                                         user_ini_of)
 from postproc.linuxcnc.run import Recording, run_copy
 from postproc.config import Machine
+from postproc.writers.linuxcnc import options
 
 #: Shifts (servo periods) searched when matching the played bias to u_c.
 MAX_SHIFT = 10
@@ -50,8 +52,10 @@ def replay(out_dir: Path, stem: str, machine: Machine, comp: Compensation,
     names = [f"{stem}.linuxcnc.ngc", f"{stem}.hal", f"{stem}.rearm.hal", f"{stem}.stream",
              f"M{rearm_m_code}"]
     files = {n: (out_dir / n).read_text(errors="surrogateescape") for n in names}
+    opts = options(machine)
     rec = run_copy(run_files(files, stem), names[0], machine, max(4, digital_out + 1),
-                   expected_s=float(cref.reference.t_s[-1]), keep=keep)
+                   expected_s=float(cref.reference.t_s[-1]), keep=keep,
+                   user_ini=user_ini_of(opts, machine), ini_hal=opts["ini_hal"])
     return measure(rec, comp, cref, scale)
 
 

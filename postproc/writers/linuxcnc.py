@@ -32,7 +32,11 @@ Options (``controller.linuxcnc``): ``digital_out`` (0-63, default 0),
 ``stream_path`` (``<stem>.stream``, as ``<stem>.hal`` names it: relative to the
 configuration folder), ``rearm_m_code`` (100-199, default 150), ``preroll_s`` (default
 0.1 s: ``motion.feed-inhibit`` is held that long from each segment's gate edge, so u_c can
-ramp up before the axes move; 0 turns it off where the configuration drives feed-inhibit).
+ramp up before the axes move; 0 turns it off where the configuration drives feed-inhibit),
+``ini`` (the user's LinuxCNC INI: the controller run takes its servo period, limits and
+planner settings, checked against the machine file; :mod:`postproc.linuxcnc.ini`) and
+``ini_hal`` (``sim``, default: its HAL files are replaced by loop-back joints; ``user``:
+they run as they are).
 """
 
 from __future__ import annotations
@@ -47,7 +51,8 @@ from postproc.canon import Compensation
 from postproc.errors import InputError
 from postproc.config import Machine
 from postproc.writers._common import check_compensation
-from postproc.writers._options import Option, axis_map, integer, number, read_options, text
+from postproc.writers._options import (Option, axis_map, choice, integer, number, read_options,
+                                       text)
 
 NAME = "linuxcnc"
 _PIN = re.compile(r"^[A-Za-z0-9_.\-]+$")
@@ -71,6 +76,11 @@ OPTIONS: dict[str, Option] = {
     "preroll_s": Option(0.1, number(at_least=0.0),
                         "s, motion.feed-inhibit held from each gate edge while u_c ramps up "
                         "(0: off, if the configuration uses feed-inhibit)"),
+    "ini": Option("", text(), "the user's LinuxCNC INI the controller run takes its motion "
+                              "settings from (relative to the machine file)"),
+    "ini_hal": Option("sim", choice("sim", "user"),
+                      "with ini: sim replaces its HAL files by loop-back joints, user runs "
+                      "them (a simulator configuration)"),
 }
 
 

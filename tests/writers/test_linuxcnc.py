@@ -236,6 +236,159 @@ def test_missing_linuxcnc_is_refused_with_exit_2(tmp_path, monkeypatch):
     assert sorted(p.name for p in prog.parent.iterdir()) == ["part.ngc"]
 
 
+# --------------------------------------------------------------------------- the user's INI
+USER_INI = ROOT / "tests" / "linuxcnc_config" / "mill.ini"
+
+
+def _machine_with(tmp_path: Path, linuxcnc_opts: str):
+    """mill.yaml with a ``controller.linuxcnc`` mapping (YAML flow text), in tmp_path."""
+    text = (ROOT / "machines" / "mill.yaml").read_text().replace(
+        "\ncontroller:\n", f"\ncontroller:\n  linuxcnc: {linuxcnc_opts}\n")
+    path = tmp_path / "mill_ini.yaml"
+    path.write_text(text)
+    return load_machine(path)
+
+
+def _ini_copy(tmp_path: Path, *edits: tuple[str, str]) -> Path:
+    text = USER_INI.read_text()
+    for old, new in edits:
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "user.ini"
+    path.write_text(text)
+    (tmp_path / "mill_sim.hal").write_text((USER_INI.parent / "mill_sim.hal").read_text())
+    return path
+
+
+def test_ini_key_is_resolved_and_checked_at_load(tmp_path):
+    from postproc.errors import MachineFileError
+
+    _ini_copy(tmp_path)
+    m = _machine_with(tmp_path, "{ini: user.ini}")      # relative to the machine file
+    assert m.controller.options["linuxcnc"]["ini"] == str(tmp_path / "user.ini")
+    assert linuxcnc.options(m)["ini_hal"] == "sim"
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.ini: no such file"):
+        _machine_with(tmp_path, "{ini: nowhere.ini}")
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.ini: must be a file"):
+        _machine_with(tmp_path, "{ini: 3}")
+    m = _machine_with(tmp_path, "{ini: user.ini, ini_hal: gui}")
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.ini_hal.*sim, user"):
+        linuxcnc.options(m)
+
+
+def test_user_ini_matching_the_machine_file_passes():
+    from postproc.linuxcnc import ini as lini
+
+    ini = lini.read_ini(USER_INI)
+    lini.check_against(ini, MACHINE)
+    assert ini.all("HAL", "HALFILE") == ["mill_sim.hal"]
+    assert ini.get("JOINT_2", "MAX_LIMIT") == ("50", ini.get("JOINT_2", "MAX_LIMIT")[1])
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("SERVO_PERIOD = 1000000", "SERVO_PERIOD = 500000",
+     r"\[EMCMOT\]SERVO_PERIOD = 500000 ns but the machine file mill.yaml has "
+     r"sample_period_s \(in ns\) = 1e\+06 ns"),
+    ("MAX_ACCELERATION = 200\nBACKLASH = 0.000\nINPUT_SCALE = 4000\nOUTPUT_SCALE = 1.000\n"
+     "MIN_LIMIT = -100", "MAX_ACCELERATION = 250\nBACKLASH = 0.000\nINPUT_SCALE = 4000\n"
+     "OUTPUT_SCALE = 1.000\nMIN_LIMIT = -100",
+     r"\[JOINT_1\]MAX_ACCELERATION = 250 mm/s\^2 but .* axes\.Y\.limits\.acceleration_mm_s2 = 200"),
+    ("MAX_LINEAR_VELOCITY = 50", "MAX_LINEAR_VELOCITY = 40",
+     r"\[TRAJ\]MAX_LINEAR_VELOCITY = 40 mm/s .*max\(motion\.rapid_mm_s, "
+     r"motion\.feed_max_mm_s\) = 50"),
+    ("[AXIS_Z]\nMAX_VELOCITY = 50\nMAX_ACCELERATION = 200\nMIN_LIMIT = -100\nMAX_LIMIT = 50",
+     "[AXIS_Z]\nMAX_VELOCITY = 50\nMAX_ACCELERATION = 200\nMIN_LIMIT = -100\nMAX_LIMIT = 60",
+     r"\[AXIS_Z\]MAX_LIMIT = 60 mm .* axes\.Z\.limits\.travel_mm\[1\] = 50"),
+    ("KINEMATICS = trivkins", "KINEMATICS = corexykins", r"\[KINS\] must be .*corexykins"),
+    ("SERVO_PERIOD = 1000000", "SERVO_PERIOD = fast", r"\[EMCMOT\]SERVO_PERIOD = 'fast' is not"),
+])
+def test_user_ini_differing_from_the_machine_file_is_refused(tmp_path, old, new, message):
+    from postproc.linuxcnc import ini as lini
+
+    path = _ini_copy(tmp_path, (old, new))
+    ini = lini.read_ini(path)
+    with pytest.raises(lini.IniError, match=message) as err:
+        lini.check_against(ini, MACHINE)
+    # file:line of the offending key: the line the edit changed
+    lineno = next(i for i, (a, b) in enumerate(zip(USER_INI.read_text().splitlines(),
+                                                    path.read_text().splitlines()), 1) if a != b)
+    assert str(err.value).startswith(f"{path}:{lineno}: ")
+
+
+def test_user_ini_in_inches_is_converted(tmp_path):
+    from postproc.linuxcnc import ini as lini
+
+    text = USER_INI.read_text()
+    for key in ("MAX_LINEAR_VELOCITY", "MAX_LINEAR_ACCELERATION", "MAX_VELOCITY",
+                "MAX_ACCELERATION", "MIN_LIMIT", "MAX_LIMIT"):
+        lines = []
+        for ln in text.splitlines():
+            k, _, v = ln.partition(" = ")
+            lines.append(f"{k} = {float(v) / 25.4!r}" if k == key else ln)
+        text = "\n".join(lines)
+    path = tmp_path / "inch.ini"
+    path.write_text(text.replace("LINEAR_UNITS = mm", "LINEAR_UNITS = inch"))
+    lini.check_against(lini.read_ini(path), MACHINE)
+    path.write_text(text)                       # the same numbers read as mm: refused
+    with pytest.raises(lini.IniError, match=r"MAX_LINEAR_VELOCITY = 1\.9685 mm/s"):
+        lini.check_against(lini.read_ini(path), MACHINE)
+
+
+def test_headless_ini_keeps_the_users_motion_and_replaces_the_rest():
+    from postproc.linuxcnc import ini as lini
+
+    ini = lini.read_ini(USER_INI)
+    for hal, first in (("sim", "sim.hal"), ("user", str(USER_INI.parent / "mill_sim.hal"))):
+        text = lini.run_ini_text(ini, MACHINE, "drv", ["sim.hal", "stream.hal", "record.hal"]
+                                 if hal == "sim" else ["stream.hal", "record.hal"], "/run", hal)
+        run = lini.parse_ini(text, Path("run.ini"))
+        assert run.all("HAL", "HALFILE")[0] == first
+        assert run.all("HAL", "HALFILE")[-2:] == ["stream.hal", "record.hal"]
+        assert run.get("HAL", "POSTGUI_HALFILE") is None and run.get("HAL", "HALUI") is None
+        assert run.get("DISPLAY", "DISPLAY")[0] == "drv"
+        for section in ("EMCMOT", "TRAJ", "KINS", "AXIS_X", "AXIS_Z"):
+            want = [(k, v) for k, v, _ in ini.sections[section] if k != "POSITION_FILE"]
+            assert [(k, v) for k, v, _ in run.sections[section]] == want
+        j2 = dict((k, v) for k, v, _ in run.sections["JOINT_2"])
+        assert j2["FERROR"] == "1.27" and j2["INPUT_SCALE"] == "4000"
+        assert (j2["HOME_SEARCH_VEL"], j2["HOME_LATCH_VEL"], j2["HOME_SEQUENCE"]) == ("0",) * 3
+        assert "HOME_OFFSET" not in j2 and "HOME_IS_SHARED" not in j2
+        assert run.get("RS274NGC", "PARAMETER_FILE")[0] == "sim.var"
+        assert run.get("RS274NGC", "USER_M_PATH")[0] == "/run"
+
+
+def test_cache_key_includes_the_ini(tmp_path):
+    from postproc.linuxcnc import ini as lini
+
+    plain = _ini_copy(tmp_path)
+    k_sim = lref.ini_key(lini.read_ini(plain), "sim")
+    k_user = lref.ini_key(lini.read_ini(plain), "user")
+    assert k_sim != k_user and k_sim["text"] == k_user["text"]
+    (tmp_path / "mill_sim.hal").write_text("# changed\n")
+    assert lref.ini_key(lini.read_ini(plain), "user") != k_user      # its HAL file counts
+    assert lref.ini_key(lini.read_ini(plain), "sim") == k_sim        # ... only when it runs
+    _ini_copy(tmp_path, ("DEFAULT_LINEAR_VELOCITY = 20", "DEFAULT_LINEAR_VELOCITY = 10"))
+    assert lref.ini_key(lini.read_ini(plain), "sim") != k_sim
+
+
+def test_job_refuses_a_mismatching_ini_with_exit_2(tmp_path):
+    (tmp_path / "prog").mkdir()
+    prog = tmp_path / "prog" / "part.ngc"
+    prog.write_text(PROGRAM)
+    _ini_copy(tmp_path, ("SERVO_PERIOD = 1000000", "SERVO_PERIOD = 250000"))
+    machine = _machine_with(tmp_path, "{ini: user.ini}")
+    env = {"PATH": str(tmp_path), "PYTHONPATH": str(ROOT),
+           "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    r = subprocess.run([sys.executable, "-m", "postproc", str(prog), "--machine",
+                        machine.source, "--writers", "linuxcnc", "--quiet"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "user.ini:29: [EMCMOT]SERVO_PERIOD = 250000 ns but the machine file " \
+           "mill_ini.yaml has sample_period_s (in ns) = 1e+06 ns" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in prog.parent.iterdir()) == ["part.ngc"]
+
+
 # --------------------------------------------------------------------------- real LinuxCNC
 def _have_linuxcnc() -> bool:
     try:
@@ -350,3 +503,47 @@ def test_progress_bar_shows_the_remaining_time():
     assert "6.0 s left" in out.getvalue()
     bar(1000, 1000)
     assert out.getvalue().rstrip().endswith("s") and "left" not in out.getvalue().split("\r")[-1]
+
+
+SHORT_PROGRAM = """G21 G90 G17 G64 P0.05
+G0 X0 Y0 Z0
+G1 F900 X4 Y1
+X6 Y4
+G2 X10 Y4 I2 J0
+G1 X12 Y0
+M2
+"""
+
+
+def _motion_end(cref) -> int:
+    """The last sample at which the commanded position still changes."""
+    p = cref.reference.position_mm
+    return int(np.flatnonzero(np.any(p != p[-1], axis=1))[-1])
+
+
+@needs_linuxcnc
+@pytest.mark.slow
+def test_reference_from_the_users_own_ini(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    prog = tmp_path / "short.ngc"
+    prog.write_text(SHORT_PROGRAM)
+    generated = lref.controller_reference(prog, MACHINE, linuxcnc.options(MACHINE),
+                                          expected_s=5.0)
+    # the same machine in the user's INI, its own HAL files running: the same motion
+    own = _machine_with(tmp_path, f"{{ini: {USER_INI}, ini_hal: user}}")
+    cref = lref.controller_reference(prog, own, linuxcnc.options(own), expected_s=5.0)
+    assert not cref.cached                   # the INI is part of the cache key
+    # (the recordings end after the settle dwell, which task times: compare the motion)
+    n = _motion_end(generated) + 1
+    assert _motion_end(cref) + 1 == n
+    np.testing.assert_array_equal(cref.reference.position_mm[:n],
+                                  generated.reference.position_mm[:n])
+    # a planner key only the INI has reaches LinuxCNC (its blending off: a longer run)
+    _ini_copy(tmp_path, ("MAX_LINEAR_ACCELERATION = 200",
+                         "MAX_LINEAR_ACCELERATION = 200\nARC_BLEND_ENABLE = 0"))
+    no_blend = _machine_with(tmp_path, "{ini: user.ini}")
+    cref = lref.controller_reference(prog, no_blend, linuxcnc.options(no_blend),
+                                     expected_s=5.0)
+    assert _motion_end(cref) > _motion_end(generated) + 10
+    assert lref.controller_reference(prog, no_blend, linuxcnc.options(no_blend),
+                                     expected_s=5.0).cached
