@@ -79,7 +79,11 @@ def with_nmpfp(machine: Machine, overrides: list[str]) -> Machine:
 
 
 def _cache_key(reference, machine: Machine, name: str) -> str:
+    """The reference, the machine's axes and nmpfp settings, and the optimiser's code."""
     h = hashlib.sha256()
+    for src in sorted((ROOT / "postproc" / "nmpfp").glob("*.py")) + sorted(
+            (ROOT / "postproc" / "drive").glob("*.py")):
+        h.update(src.read_bytes())
     h.update(np.ascontiguousarray(reference.position_mm).tobytes())
     h.update(repr((machine.axes, machine.nmpfp, machine.sample_period_s, name)).encode())
     return h.hexdigest()[:20]
@@ -206,6 +210,8 @@ def start_report(reference, machine: Machine, plant, u_c_V: np.ndarray, window_s
             q[k] = qk
             rprev = R[k]
         s0 = pa.lugre.sigma0_V_per_rad if pa.lugre is not None else 0.0
+        kmax = int(np.argmax(np.abs(resp.error_um[:, j])))
+        log(f"  {a}: max |e| on the plant {resp.error_um[kmax, j]:+.1f} um at t = {kmax * Ts:.3f} s")
         moving = np.flatnonzero(np.diff(R) != 0.0)
         for s, _ in split_at_rests(R, cfg)[1:]:
             go = s + cfg.n_p                   # the first sample that moves again

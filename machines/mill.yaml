@@ -114,6 +114,12 @@ nmpfp:                          # Section 3 and 4.1 of the paper
   # Where the axis' reference stands still, eq. (7) sticks and the cost cannot tell a held u_c
   # from none; a real drive creeps under it (pre-sliding) and its integrator winds against it.
   rest_weight: 1.0              # µm² per V², weight of u_c² on a still reference (0: eq. 14)
+  # Where an axis starts after a long rest, its start is planned from these drive states
+  # (postproc/nmpfp/compensate.py): h, settled on R with the integrator holding h × the
+  # friction held at the stop (start_held: stop) or the last Coulomb level (coulomb), or
+  # "model", eq. (7)'s rigid-stick rest state, whose integrator winds up over the rest.
+  start_scenarios: [0.0]        # a creeping drive's settled rest; [model] plans as before
+  start_held: coulomb           # what h multiplies: coulomb | stop
 
 setup:                          # for the G-code interpreter
   g28_mm: [0.0, 0.0, 0.0]       # mm, machine coordinates of G28

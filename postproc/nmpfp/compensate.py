@@ -9,13 +9,26 @@ Axes are independent (one model each). Where an axis' reference is still for at
 least ``rest_samples`` samples and then moves again, its windows before and after
 do not interact through the horizon, so the axis is cut there, n_p samples before
 the motion resumes; the previous chunk's u_c is ramped back to zero at the Δū rate
-inside its rest. All chunks are first solved in parallel as if each began at rest on
-the reference; then, in order, the actual state at every cut is simulated, and a
-chunk whose start state is not settled (stiction can leave the drive stuck off the
-reference with the integrator holding friction) is solved again from that state.
-The chunking and the checks depend on the reference only, so results do not depend
-on ``jobs`` or on the executor.
-The reported errors always come from simulating the whole trajectory with the
+inside its rest.
+
+**Where a chunk starts** (``nmpfp.start_scenarios``, :func:`start_scenarios`). The model's
+own state at the end of a rest comes from eq. (7)'s rigid stick: a position error of
+0.5 µm left at the stop winds the integrator up for seconds (to 0.6-0.8 V on pocket.nc,
+the break-away level), and a start planned from that state pushes a real drive, whose
+table creeps (pre-sliding) and whose integrator drains, far past its break-away. So a
+chunk's start may instead be planned from plausible drive states: the drive settled on
+the reference with its integrator holding a share h of the friction it held at the stop
+(h = 0: nothing), the cost averaging over them for the first
+``SCENARIO_SPAN_HORIZONS`` horizons. ``("model",)`` is the model's state alone: all
+chunks are first solved in parallel as if each began at rest on the reference; then, in
+order, the model's state at every cut is simulated, and a chunk whose start state is
+not settled (stiction can leave the drive stuck off the reference with the integrator
+holding friction) is solved again from that state. Settled scenarios whose held share
+is 0 (or Coulomb levels) depend on the reference only: every chunk is solved once, in
+parallel, and the predicted errors take each rest to end in that state too (each chunk
+simulated from it). The chunking and the checks depend on the reference only, so
+results do not depend on ``jobs`` or on the executor.
+Otherwise the reported errors come from simulating the whole trajectory with the
 whole u_c, never from the chunks' own predictions.
 
 Every window starts from the best, on the true cost, of the shifted previous solution
@@ -206,10 +219,13 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
     """
     n_p, n_c, n_a = cfg.n_p, cfg.n_c, cfg.n_apply
     L = R_mm.shape[0]
-    pred = Predictor.from_model(model, cfg)
-    if x0 is not None and np.ndim(x0) == 2 and np.shape(x0)[0] > pred.n_models:
-        pred = pred.with_start_scenarios(np.shape(x0)[0] // pred.n_models,
-                                         _nominal_scenario(cfg.start_scenarios))
+    base = Predictor.from_model(model, cfg)
+    pred = base
+    n_scen = 1
+    if x0 is not None and np.ndim(x0) == 2 and np.shape(x0)[0] > base.n_models:
+        n_scen = np.shape(x0)[0] // base.n_models
+        i_nom = _nominal_scenario(cfg.start_scenarios)
+        pred = base.with_start_scenarios(n_scen, i_nom)
     if solver == NLP_SOLVER:
         from postproc.nmpfp.nlp import solve_window_nlp as solve
         qp = None
@@ -266,6 +282,17 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
         x, x_next = x_next, x
         # warm start: shift by n_apply, hold u_c (Δu_c = 0) beyond the old horizon
         z = np.concatenate([res.z[n_a:], np.zeros(n_a)])
+        if n_scen > 1 and k + n_a >= SCENARIO_SPAN_HORIZONS * n_p:
+            # the start is over: the rest of the chunk follows the nominal scenario alone,
+            # or the scenarios' different stuck states would have u_c nudge them at the
+            # next rest (each a position error the model cannot otherwise remove)
+            m = base.n_models
+            x = x[i_nom * m:(i_nom + 1) * m].copy()
+            x_next = np.empty_like(x)
+            pred, n_scen = base, 1
+            if qp is not None:
+                qp = _qp_for(solver, cfg, pred.M, pred.n_models)
+            G = np.zeros((pred.n_rows, n_c))
     uc = uc[:L]
     ramp = ramp_to_zero(uc, cfg.du_max_V) if ramp_end else 0
     if ramp < 0:
@@ -274,6 +301,12 @@ def solve_chunk(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, solver: st
     return ChunkResult(axis=axis, start=start, u_c_V=uc, iterations=iterations,
                        latency_s=latency, cpu_s=cpu, cost0_um2=cost0, cost_um2=cost, failed=failed,
                        ramp_samples=ramp)
+
+
+#: The start scenarios of a chunk are kept for its first this many prediction horizons (the
+#: chunk starts one horizon before the motion resumes): the errors of a start after a rest
+#: peak 25-65 ms into the motion.
+SCENARIO_SPAN_HORIZONS = 3
 
 
 def _task(args) -> ChunkResult:
@@ -288,25 +321,37 @@ SETTLED_TOL = (1e-6, 1e-6, 1e-6)
 
 
 def _start_state(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray, s: int,
-                 x0: np.ndarray | None = None) -> np.ndarray:
+                 x0: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """The actual state [P, ω, q(s-1), R(s-1)] at sample s under u_c (whole-run simulation
-    from ``x0``, at rest on R(0) by default)."""
+    from ``x0``, at rest on R(0) by default), and the friction d (V) the drive held when it
+    stuck after the axis' last motion before s (eq. 7's stick: the applied u_a, u_c included)."""
     r = simulate_axis(model, R_mm[:s + 1], u_c_V[:s + 1], x0=x0)
-    return np.array([r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]])
+    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
+    stop = int(moved[-1]) + 1 if moved.size else 0
+    stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop:s]) <= model.friction.omega_zero_rad_s)
+    held = float(r.friction_V[stop + stuck[0]]) if stuck.size else float(r.friction_V[s - 1])
+    return np.array([r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]]), held
+
+
+def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
+                 s: int, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_start_state` of every friction model of ``cfg.friction_scales``, (m, 4) and
+    (m,); ``x0``: (m, 4) states at sample 0, at rest by default."""
+    static = cfg.friction_scales_levels == "static"
+    out = [_start_state(replace(model, friction=model.friction.scaled(f, static)),
+                        R_mm, u_c_V, s, None if x0 is None else x0[i])
+           for i, f in enumerate(cfg.friction_scales)]
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 
 def _start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
                   s: int, x0: np.ndarray | None = None) -> np.ndarray:
-    """:func:`_start_state` of every friction model of ``cfg.friction_scales``, (m, 4);
-    ``x0``: (m, 4) states at sample 0, at rest by default."""
-    static = cfg.friction_scales_levels == "static"
-    return np.array([_start_state(replace(model, friction=model.friction.scaled(f, static)),
-                                  R_mm, u_c_V, s, None if x0 is None else x0[i])
-                     for i, f in enumerate(cfg.friction_scales)])
+    """The (m, 4) states of :func:`_rest_states`."""
+    return _rest_states(model, cfg, R_mm, u_c_V, s, x0)[0]
 
 
 def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisModel,
-                    cfg: NmpfpConfig) -> np.ndarray:
+                    cfg: NmpfpConfig, held_V: np.ndarray | None = None) -> np.ndarray:
     """Plausible states of the drive where it starts again after a long rest (a chunk start).
 
     The model's own rest state comes from eq. (7)'s rigid stick: whatever the integrator
@@ -316,8 +361,10 @@ def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisM
     its last motion and nothing. Each entry of ``cfg.start_scenarios`` is one state:
 
     * ``"model"``: ``x``, the model's own;
-    * h: settled on the reference, [R(s-1), 0, h·d_c, R(s-1)], d_c the Coulomb level of
-      eq. (7) in the direction of the axis' last motion before s (of each friction model).
+    * h: settled on the reference, [R(s-1), 0, h·d_h, R(s-1)], d_h the friction held at
+      the last stop: ``held_V`` when given (the model's d when it stuck, u_c included:
+      ``nmpfp.start_held: stop``), else the Coulomb level of eq. (7) in the direction of
+      the axis' last motion before s (``coulomb``), of each friction model.
 
     Parameters
     ----------
@@ -330,6 +377,8 @@ def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisM
         The chunk's first sample.
     model : AxisModel
     cfg : NmpfpConfig
+    held_V : (m,) ndarray, optional
+        The friction each model held when it stuck at the last stop (:func:`_rest_states`).
 
     Returns
     -------
@@ -337,9 +386,12 @@ def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisM
         Entry after entry, each an (m, 4) block.
     """
     fps = Predictor.from_model(model, cfg).fps
-    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
-    last = float(np.sign(R_mm[moved[-1] + 1] - R_mm[moved[-1]])) if moved.size else 0.0
-    dc = np.where(last > 0, fps[:, 2], np.where(last < 0, fps[:, 3], 0.0))     # eq. (7)
+    if held_V is not None:
+        dc = np.asarray(held_V, dtype=float)
+    else:
+        moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
+        last = float(np.sign(R_mm[moved[-1] + 1] - R_mm[moved[-1]])) if moved.size else 0.0
+        dc = np.where(last > 0, fps[:, 2], np.where(last < 0, fps[:, 3], 0.0))     # eq. (7)
     blocks = []
     for e in cfg.start_scenarios:
         if e == "model":
@@ -414,7 +466,8 @@ def compensate(reference: Reference, machine: Machine, *,
                          f"expected ({n}, 3)")
     scen = cfg.start_scenarios
     # settled scenarios depend on the reference only: known before any chunk is solved
-    ahead = scen != ("model",) and "model" not in scen
+    ahead = scen != ("model",) and "model" not in scen and (
+        cfg.start_held == "coulomb" or all(e == 0.0 for e in scen))
     tasks = []
     for j, m in enumerate(models):
         for s, e in split_at_rests(R[:, j], cfg):
@@ -455,9 +508,11 @@ def compensate(reference: Reference, machine: Machine, *,
             m, _, Rc, _, j, s, ramp_end, _, _ = t
             if s == 0 or ahead:
                 continue
-            x = _start_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j])
+            x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s,
+                                   None if x0 is None else x0[j])
             if scen != ("model",):
-                x = start_scenarios(x, R[:, j], s, m, cfg)
+                x = start_scenarios(x, R[:, j], s, m, cfg,
+                                    held if cfg.start_held == "stop" else None)
             elif all(_settled(xi, R[s, j]) for xi in x):
                 continue
             t2 = t[:7] + (x,) + t[8:]
@@ -477,8 +532,21 @@ def compensate(reference: Reference, machine: Machine, *,
     for j, m in enumerate(models):
         xn = None if x0 is None else x0[j][Predictor.from_model(m, cfg).nominal]
         ideal = simulate_axis(m, R[:, j], friction=False).position_mm
-        p0 = simulate_axis(m, R[:, j], x0=xn).position_mm
-        p1 = simulate_axis(m, R[:, j], u_c[:, j], x0=xn).position_mm
+        if ahead:
+            # the plan takes every long rest to end in the nominal scenario's state (the
+            # rigid stick's wound-up integrator is not what a creeping drive keeps): the
+            # prediction takes it too, each chunk simulated from that state
+            p0, p1 = np.empty(n), np.empty(n)
+            nom = Predictor.from_model(m, cfg).nominal
+            for (s, e), t in zip(split_at_rests(R[:, j], cfg),
+                                 [t for t in tasks if t[4] == j]):
+                xs = xn if s == 0 else t[7][_nominal_scenario(scen) * len(cfg.friction_scales)
+                                            + nom]
+                p0[s:e] = simulate_axis(m, R[s:e, j], x0=xs).position_mm
+                p1[s:e] = simulate_axis(m, R[s:e, j], u_c[s:e, j], x0=xs).position_mm
+        else:
+            p0 = simulate_axis(m, R[:, j], x0=xn).position_mm
+            p1 = simulate_axis(m, R[:, j], u_c[:, j], x0=xn).position_mm
         err_none[:, j] = (R[:, j] - p0) * 1e3
         err_comp[:, j] = (R[:, j] - p1) * 1e3
         ed_none[:, j] = (p0 - ideal) * 1e3

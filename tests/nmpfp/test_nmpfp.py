@@ -284,18 +284,21 @@ def test_results_do_not_depend_on_the_executor():
     n = R.shape[0]
     ref = Reference(t_s=np.arange(n) * 1e-3, position_mm=np.column_stack([R, R * 0.5, -R]),
                     line=np.zeros(n, dtype=np.int64), sample_period_s=1e-3)
-    a = compensate(ref, MACHINE, solver="piqp")
+    # planned from the model's own rest states (the re-solve in order)
+    mach = dataclasses.replace(MACHINE, nmpfp=dataclasses.replace(MACHINE.nmpfp,
+                                                                  start_scenarios=("model",)))
+    a = compensate(ref, mach, solver="piqp")
     assert a.stats["axes"]["X"]["chunks"] == 2
     # the second chunk starts where the first really left the drive (not assumed at rest)
     s = split_at_rests(R, CFG)[1][0]
     for j, m in enumerate(MODELS):
         r = simulate_axis(m, ref.position_mm[:s + 1, j], a.u_c_V[:s + 1, j])
         x = np.array([r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], ref.position_mm[s - 1, j]])
-        c = solve_chunk(m, MACHINE.nmpfp, ref.position_mm[s:, j].copy(), "piqp", j, s, True,
+        c = solve_chunk(m, mach.nmpfp, ref.position_mm[s:, j].copy(), "piqp", j, s, True,
                         None if _settled(x, ref.position_mm[s, j]) else x)
         np.testing.assert_array_equal(a.u_c_V[s:, j], c.u_c_V)
     with cf.ThreadPoolExecutor(max_workers=3) as ex:
-        b = compensate(ref, MACHINE, solver="piqp", executor=ex)
+        b = compensate(ref, mach, solver="piqp", executor=ex)
     np.testing.assert_array_equal(a.u_c_V, b.u_c_V)
     assert np.abs(np.diff(a.u_c_V, axis=0)).max() <= CFG.du_max_V + 1e-9
 

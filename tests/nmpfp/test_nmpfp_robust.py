@@ -345,3 +345,56 @@ def test_start_scenarios_key_reads_model_and_numbers():
     raw = copy.deepcopy(MACHINE.raw)
     raw["nmpfp"]["start_scenarios"] = ["model", 0, 0.5]
     assert parse_machine(raw, "m.yaml").nmpfp.start_scenarios == ("model", 0.0, 0.5)
+
+
+def _two_starts():
+    from postproc.canon import Reference
+    R = np.concatenate([reversal_mm(n_hold=400), reversal_mm(n_rest=0, amp_mm=-0.3)])
+    n = R.shape[0]
+    return R, Reference(t_s=np.arange(n) * 1e-3, position_mm=np.column_stack([R, R * 0.5, -R]),
+                        line=np.zeros(n, dtype=np.int64), sample_period_s=1e-3)
+
+
+@pytest.mark.slow
+def test_settled_scenarios_are_solved_ahead_and_model_ones_again():
+    """Settled start scenarios depend on the reference only: every chunk is solved once,
+    from them; with "model" among them every later chunk is solved again from the stack."""
+    from postproc.nmpfp.compensate import compensate, split_at_rests, start_scenarios
+    R, ref = _two_starts()
+    cfg = dataclasses.replace(MACHINE.nmpfp, start_scenarios=(0.0, 0.5))
+    mach = dataclasses.replace(MACHINE, nmpfp=cfg)
+    a = compensate(ref, mach, solver="piqp")
+    assert a.stats["chunks_resolved"] == 0
+    s = split_at_rests(R, cfg)[1][0]
+    for j, m in enumerate(MODELS):
+        xs = start_scenarios(None, ref.position_mm[:, j], s, m, cfg)
+        c = solve_chunk(m, cfg, ref.position_mm[s:, j].copy(), "piqp", j, s, True, xs)
+        np.testing.assert_array_equal(a.u_c_V[s:, j], c.u_c_V)
+        # the prediction takes the rest to end settled too: the chunk simulated from there
+        x_rest = np.array([R[s - 1] * (1, 0.5, -1)[j], 0.0, 0.0, R[s - 1] * (1, 0.5, -1)[j]])
+        P = simulate_axis(m, ref.position_mm[s:, j], a.u_c_V[s:, j], x0=x_rest).position_mm
+        np.testing.assert_allclose(a.error_comp_um[s:, j], (ref.position_mm[s:, j] - P) * 1e3)
+    import concurrent.futures as cf
+    with cf.ThreadPoolExecutor(max_workers=2) as ex:
+        np.testing.assert_array_equal(compensate(ref, mach, solver="piqp", executor=ex).u_c_V,
+                                      a.u_c_V)
+    # the held scenario changes the start: a plan from the settled rest alone differs
+    one = compensate(ref, dataclasses.replace(
+        MACHINE, nmpfp=dataclasses.replace(cfg, start_scenarios=(0.0,))), solver="piqp")
+    assert np.abs(one.u_c_V[s:] - a.u_c_V[s:]).max() > 1e-3
+    assert np.abs(np.diff(a.u_c_V, axis=0)).max() <= cfg.du_max_V + 1e-9
+    b = compensate(ref, dataclasses.replace(
+        MACHINE, nmpfp=dataclasses.replace(cfg, start_scenarios=("model", 0.0))), solver="piqp")
+    assert b.stats["chunks_resolved"] == 3
+
+
+def test_identical_scenarios_give_the_single_state_plan():
+    """Two copies of one start state average to that state's cost: the same plan."""
+    R, _ = _two_starts()
+    m = MODELS[0]
+    cfg = dataclasses.replace(CFG1, start_scenarios=(0.0, 0.5), rest_weight=1.0)
+    Rc = R[:700].copy()
+    x = np.array([[Rc[0], 0.0, 0.1, Rc[0]]])
+    one = solve_chunk(m, cfg, Rc, "piqp", 0, 0, True, x)
+    two = solve_chunk(m, cfg, Rc, "piqp", 0, 0, True, np.concatenate([x, x]))
+    np.testing.assert_allclose(two.u_c_V, one.u_c_V, atol=1e-6)
