@@ -8,6 +8,7 @@
     postproc trajectory PROGRAM --machine M  write the 1 ms reference table
     postproc identify [LOG | --plan] --machine M  identification program / fit of its log
     postproc twincat-table A.nc B.nc ... --machine M  one TwinCAT friction list per axis
+    postproc refine PROGRAM --machine M --log RUN  new tables learned from logged runs
 
 ``--scheduler ADDRESS`` (before or after the command) runs the main job's work on a Dask
 cluster. Start-up stays short: every command module imports its heavy dependencies
@@ -32,8 +33,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from typing import Callable, Sequence
 
 from postproc import __version__
-from postproc.commands import (batch, cam, evaluate, identify, moves, run, trajectory, twincat_table,
-                               watch)
+from postproc.commands import (batch, cam, evaluate, identify, moves, refine, run, trajectory,
+                               twincat_table, watch)
 from postproc.errors import Interrupted, PostprocError
 from postproc.outputs import signals_held
 from postproc.progress import end_line
@@ -45,6 +46,7 @@ COMMANDS: dict[str, object] = {
     "evaluate": evaluate,
     "identify": identify,
     "moves": moves,
+    "refine": refine,
     "run": run,
     "trajectory": trajectory,
     "twincat-table": twincat_table,

@@ -1,0 +1,139 @@
+"""Benchmark of ``postproc refine`` on the virtual CNC: two learning iterations per part.
+
+    PYTHONPATH=. python benchmarks/refine.py [--programs circle3d,fan,pocket,drill_pocket]
+                                             [--plants lugre_strict,...] [--gain 1.0]
+                                             [--solver piqp] [--smoke]
+
+For each sample program and plant: the main job's NMPFP table (on the nominal model) is
+run on the plant, logged (the run-log format, written and read back through
+postproc.identify.log), refined, run again, logged, refined again and run a third time.
+Every run has its own noise seed, a table shifted by a random −2 … +2 ms against the
+motion (timing jitter), and a random rest logged before and after the program (so the
+log is aligned by its commanded path). Prints per axis the true max tracking error
+(µm) of: no table, the NMPFP table, refine 1, refine 2, with the reductions against no
+table, and whether any axis got worse from one iteration to the next.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from postproc.config import AXIS_NAMES, load_machine, load_plant  # noqa: E402
+from postproc.identify.log import read_run_log, write_log  # noqa: E402
+from postproc.job import program_reference  # noqa: E402
+from postproc.nmpfp.compensate import compensate  # noqa: E402
+from postproc.refine.align import align_run  # noqa: E402
+from postproc.refine.learn import DEFAULT_GAIN, refine  # noqa: E402
+from postproc.refine.virtual import run_table  # noqa: E402
+
+PROGRAMS = ("circle3d", "fan", "pocket", "drill_pocket")
+PLANTS = ("lugre_strict", "maxwell_slip_strict", "lugre_presliding_0p5um",
+          "lugre_presliding_8um", "backlash_cutting")
+JITTER_S = 0.002
+DAC_LIMIT_V = 10.0
+
+
+def logged_run(reference, machine, plant, table, rng, folder: Path, name: str):
+    """Run ``table`` with jitter, a fresh seed and rests; the log through the file format."""
+    run = run_table(reference, machine, plant, table,
+                    shift_s=float(rng.uniform(-JITTER_S, JITTER_S)),
+                    seed=int(rng.integers(1, 2**31)), lead=int(rng.integers(50, 300)),
+                    tail=int(rng.integers(0, 100)), source=name)
+    path = folder / f"{name}.csv"
+    write_log(path, run.log)
+    log = read_run_log(path, machine.sample_period_s, DAC_LIMIT_V)
+    return run, log
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--programs", default=",".join(PROGRAMS))
+    ap.add_argument("--plants", default=",".join(PLANTS))
+    ap.add_argument("--gain", type=float, default=DEFAULT_GAIN)
+    ap.add_argument("--solver", default="piqp",
+                    help="NMPFP back end (piqp: the fast one; the main job's default is clarabel)")
+    ap.add_argument("--seed", type=int, default=19)
+    ap.add_argument("--smoke", action="store_true",
+                    help="the first 1.5 s of circle3d on lugre_strict, for CI")
+    args = ap.parse_args(argv)
+    machine = load_machine(ROOT / "machines" / "mill.yaml")
+    programs = ["circle3d"] if args.smoke else args.programs.split(",")
+    plants = ["lugre_strict"] if args.smoke else args.plants.split(",")
+    worst_red = {}
+    worsened = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for ip, prog in enumerate(programs):
+            ref = program_reference(ROOT / "samples" / f"{prog}.nc", machine)
+            if args.smoke:
+                k = 1500
+                ref = dataclasses.replace(ref, t_s=ref.t_s[:k], position_mm=ref.position_mm[:k],
+                                          line=ref.line[:k])
+            t0 = time.perf_counter()
+            base = compensate(ref, machine, solver=args.solver).u_c_V
+            print(f"== {prog}: {len(ref)} samples, NMPFP table in "
+                  f"{time.perf_counter() - t0:.1f} s", flush=True)
+            moving = np.ptp(ref.position_mm, axis=0) > 1e-6
+            for iq, pname in enumerate(plants):
+                plant = load_plant(ROOT / "machines" / "plants" / f"{pname}.yaml")
+                rng = np.random.default_rng([args.seed, ip, iq])
+                t0 = time.perf_counter()
+                none = run_table(ref, machine, plant, np.zeros((len(ref), 3)),
+                                 seed=int(rng.integers(1, 2**31))).error_um
+                table = base
+                maxes = [np.abs(none).max(0)]
+                shifts = []
+                for it in range(3):
+                    run, log = logged_run(ref, machine, plant, table, rng, folder,
+                                          f"{prog}_{pname}_{it}")
+                    maxes.append(np.abs(run.error_um).max(0))
+                    if it == 2:
+                        break
+                    aligned = align_run(log, ref, table, prog, "the table")
+                    assert aligned.start == run.lead, (aligned.start, run.lead)
+                    shifts.append(aligned.table_shift_s)
+                    res = refine(ref, machine, [aligned], table, gain=args.gain,
+                                 solver=args.solver)
+                    table = res.compensation.u_c_V
+                m = np.array(maxes)                # none, nmpfp, refine 1, refine 2
+                red = 100 * (1 - m / np.where(m[0] > 0, m[0], 1))
+                print(f"-- {prog} on {pname} ({time.perf_counter() - t0:.0f} s; table shifts "
+                      + ", ".join(f"{s[0] * 1e3:+.2f}" for s in shifts) + " ms X)")
+                print(f"   {'axis':<5}{'none':>8}{'nmpfp':>8}{'ref 1':>8}{'ref 2':>8}"
+                      f"{'red nmpfp':>11}{'red 1':>8}{'red 2':>8}")
+                for j, a in enumerate(AXIS_NAMES):
+                    if not moving[j]:
+                        continue
+                    print(f"   {a:<5}" + "".join(f"{v:8.2f}" for v in m[:, j])
+                          + "".join(f"{v:7.1f}%" for v in red[1:, j]).replace("%", " %")[:0]
+                          + f"{red[1, j]:10.1f}%{red[2, j]:7.1f}%{red[3, j]:7.1f}%")
+                    worst_red[(prog, pname, a)] = red[3, j]
+                    for i in (2, 3):
+                        if m[i, j] > m[i - 1, j]:
+                            worsened.append(f"{prog}/{pname}/{a}: {m[i - 1, j]:.2f} -> "
+                                            f"{m[i, j]:.2f} µm at iteration {i - 1}")
+                sys.stdout.flush()
+    vals = np.array(list(worst_red.values()))
+    low = [f"{p}/{q}/{a} {v:.1f} %" for (p, q, a), v in worst_red.items() if v < 90.0]
+    print(f"\nrefine 2 reduction over all moving axes: min {vals.min():.1f} %, "
+          f"median {np.median(vals):.1f} %; below 90 %: {', '.join(low) if low else 'none'}")
+    print("worse from one iteration to the next: " + ("; ".join(worsened) if worsened else "none"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

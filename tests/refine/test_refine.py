@@ -1,0 +1,207 @@
+"""refine: alignment of a run log, the learning update, its guard rail and the command.
+
+A short part (tests/conftest.py SHORT_PART, ~2.5 s, X and Y reversals) on the strict
+plant; the full parts and plants are measured by benchmarks/refine.py."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from postproc.cli import main
+from postproc.config import load_plant
+from postproc.drive.model import machine_models
+from postproc.identify.log import IdentLog, LogFileError, read_run_log, write_log
+from postproc.job import program_reference
+from postproc.nmpfp.compensate import compensate
+from postproc.refine.align import align_run, table_shift
+from postproc.refine.learn import (CUTOFF_SHARE, learning_cutoff_Hz, refine,
+                                   zero_phase_lowpass)
+from postproc.refine.virtual import run_table
+
+ROOT = Path(__file__).resolve().parents[2]
+STRICT = load_plant(ROOT / "machines" / "plants" / "lugre_strict.yaml")
+
+
+@pytest.fixture(scope="module")
+def job(mill, tmp_path_factory):
+    """The short part's reference and its main-job table (piqp: the fast back end)."""
+    from tests.conftest import SHORT_PART
+    p = tmp_path_factory.mktemp("part") / "part.nc"
+    p.write_text(SHORT_PART)
+    ref = program_reference(p, mill)
+    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+
+
+def test_log_is_found_by_its_commanded_path_and_the_table_shift_measured(mill, job):
+    _, ref, table = job
+    run = run_table(ref, mill, STRICT, table, shift_s=0.0013, seed=3, lead=137, tail=40)
+    a = align_run(run.log, ref, table)
+    assert a.start == 137
+    moving = np.ptp(ref.position_mm, axis=0) > 0
+    np.testing.assert_allclose(a.table_shift_s[moving], 0.0013, atol=1.5e-4)
+    np.testing.assert_array_equal(a.meas_mm, run.log.meas_mm[137:137 + len(ref)])
+    # the shift search on its own: a table played 2 ms early
+    k = np.arange(2000.0)
+    u = np.sin(k / 50.0) * (k > 300)
+    tau, res = table_shift(np.interp(k + 2.0, k, u), u, 1e-3)
+    assert tau == pytest.approx(-0.002, abs=1e-9) and res < 1e-9
+
+
+def test_a_log_of_another_program_is_refused_naming_axis_time_and_values(mill, job):
+    _, ref, table = job
+    run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
+    other = dataclasses.replace(ref, position_mm=ref.position_mm * np.array([1.0, 1.02, 1.0]))
+    with pytest.raises(LogFileError, match=r"virtual run: the commanded path is not the "
+                                           r"program's: at t = [0-9.]+ s.* y_cmd_mm = "):
+        align_run(run.log, other, table)
+    short = IdentLog(*(getattr(run.log, f)[:100] for f in ("t_s", "cmd_mm", "meas_mm", "u_V")),
+                     run.log.present, 1e-3, "short.csv", run.log.uc_V[:100])
+    with pytest.raises(LogFileError, match=r"short.csv: 100 samples .* does not cover"):
+        align_run(short, ref, table)
+
+
+def test_a_log_of_another_table_is_refused(mill, job):
+    _, ref, table = job
+    run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
+    with pytest.raises(LogFileError, match=r"x_uc_V is not T.npz's: at t = .* the log applied "
+                                           r".* V, the table has .* V there"):
+        align_run(run.log, ref, 0.5 * table, table="T.npz")
+    late = run_table(ref, mill, STRICT, table, shift_s=0.008, seed=3, lead=50)
+    with pytest.raises(LogFileError, match="allowed ±5 ms"):
+        align_run(late.log, ref, table)
+
+
+def test_filter_is_zero_phase_and_its_cutoff_is_where_the_axis_stops_answering(mill):
+    t = np.arange(4000) * 1e-3
+    slow = np.sin(2 * np.pi * 2.0 * t)
+    fast = np.sin(2 * np.pi * 300.0 * t)
+    y = zero_phase_lowpass(slow + fast + 0.3, 50.0, 1e-3)
+    inner = slice(500, 3500)
+    np.testing.assert_allclose(y[inner], (slow + 0.3)[inner], atol=2e-3)   # no lag, no DC loss
+    for m in machine_models(mill):
+        fc = learning_cutoff_Hz(m)
+        f = np.array([fc * 0.999, fc])
+        z = np.exp(2j * np.pi * f * m.Ts_s)
+        mag = [abs(np.linalg.solve(zz * np.eye(4) - m.A, m.D)[0]) for zz in z]
+        peak = max(abs(np.linalg.solve(np.exp(2j * np.pi * ff * m.Ts_s) * np.eye(4) - m.A,
+                                       m.D)[0]) for ff in np.geomspace(1, fc, 400))
+        assert mag[1] < CUTOFF_SHARE * peak <= mag[0] * 1.01, (m.name, fc)
+        assert 10.0 < fc < 500.0
+
+
+def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
+    """The true error of the next run (not the logged one) goes down on every moving axis,
+    with a new noise seed and timing jitter each run, and the predicted error is what the
+    next run does to within a few µm."""
+    _, ref, table = job
+    moving = np.ptp(ref.position_mm, axis=0) > 0
+    rng = np.random.default_rng(4)
+    errors = []
+    for it in range(3):
+        run = run_table(ref, mill, STRICT, table, shift_s=float(rng.uniform(-2e-3, 2e-3)),
+                        seed=10 + it, lead=int(rng.integers(20, 200)), tail=30)
+        errors.append(np.abs(run.error_um).max(0))
+        if it == 2:
+            break
+        res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
+        assert not res.kept[moving].any()
+        pred = np.abs(res.predicted_um).max(0)
+        table = res.compensation.u_c_V
+        assert np.abs(np.diff(table, axis=0)).max() <= mill.nmpfp.du_max_V + 1e-9
+    e = np.array(errors)
+    assert np.all(e[1, moving] < e[0, moving]) and np.all(e[2, moving] < e[0, moving]), e
+    assert np.all(np.abs(pred - e[2])[moving] < 5.0), (pred, e[2])
+
+
+def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better(mill, job, monkeypatch):
+    """An optimiser result that would make Y worse (here: Y's table tripled) is not used on
+    Y; X takes the new table."""
+    import postproc.nmpfp.compensate as nc
+    _, ref, table = job
+    run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
+    real = nc.compensate
+
+    def worse_on_y(*args, **kwargs):
+        c = real(*args, **kwargs)
+        u = c.u_c_V.copy()
+        u[:, 1] *= 3.0
+        return dataclasses.replace(c, u_c_V=u)
+    monkeypatch.setattr(nc, "compensate", worse_on_y)
+    res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
+    assert res.kept.tolist() == [False, True, False]
+    np.testing.assert_array_equal(res.compensation.u_c_V[:, 1], table[:, 1])
+    assert not np.array_equal(res.compensation.u_c_V[:, 0], table[:, 0])
+    assert res.compensation.stats["kept_axes"] == ["Y"]
+    with pytest.raises(ValueError, match="gain"):
+        refine(ref, mill, [align_run(run.log, ref, table)], table, gain=1.5)
+
+
+def _shop(tmp_path, root, mill, job, shift_s=0.001):
+    """Main job, a logged run of its table: the files a shop has."""
+    prog = tmp_path / "part.nc"
+    prog.write_text(job[0].read_text())
+    machine = str(root / "machines" / "mill.yaml")
+    assert main([str(prog), "--machine", machine, "--writers", "csv,npz", "--no-plot",
+                 "--jobs", "1", "--quiet"]) == 0
+    with np.load(tmp_path / "part.npz") as d:
+        table = d["u_c_V"]
+    run = run_table(job[1], mill, STRICT, table, shift_s=shift_s, seed=5, lead=80, tail=10)
+    write_log(tmp_path / "run1.csv", run.log)
+    return prog, machine, table
+
+
+@pytest.mark.slow
+def test_cli_refines_next_to_the_program_and_reports(tmp_path, root, mill, job, capsys):
+    prog, machine, table = _shop(tmp_path, root, mill, job)
+    capsys.readouterr()
+    assert main(["refine", str(prog), "--machine", machine, "--log",
+                 str(tmp_path / "run1.csv"), "--writers", "csv,npz", "--no-plot",
+                 "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "logged run (measured)" in out and "next run (predicted)" in out
+    with np.load(tmp_path / "part.npz") as d:
+        new = d["u_c_V"]
+    assert not np.array_equal(new, table)
+    import json
+    rep = json.loads((tmp_path / "part.report.json").read_text())
+    info = rep["solver"]["refine"]
+    assert info["table"] == str(tmp_path / "part.npz") and info["log_start_rows"] == [80]
+    assert info["table_shift_ms"][0]["X"] == pytest.approx(1.0, abs=0.15)
+    m = rep["methods"]
+    for a in ("X", "Y"):
+        assert (m["next run (predicted)"]["axes"][a]["max_tracking_error_um"]
+                < m["logged run (measured)"]["axes"][a]["max_tracking_error_um"])
+
+
+def test_cli_bad_logs_exit_2_and_write_nothing(tmp_path, root, mill, job, capsys):
+    prog, machine, table = _shop(tmp_path, root, mill, job)
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    log = read_run_log(tmp_path / "run1.csv", 1e-3, 10.0)
+    u = log.u_V.copy()
+    u[500, 0] = 10.0
+    write_log(tmp_path / "clipped.csv", dataclasses.replace(log, u_V=u))
+    other = dataclasses.replace(log, cmd_mm=log.cmd_mm + np.array([0.0, 0.01, 0.0]))
+    write_log(tmp_path / "other.csv", other)
+    ident = dataclasses.replace(log, uc_V=None)
+    write_log(tmp_path / "ident.csv", ident)
+    cases = [("clipped.csv", r"clipped.csv:502: column x_u_V: 10 V is at the DAC limit"),
+             ("other.csv", r"other.csv: the commanded path is not part.nc's: at t = 0.000 s"),
+             ("ident.csv", r"ident.csv: no u_c columns")]
+    for name, message in cases:
+        capsys.readouterr()
+        assert main(["refine", str(prog), "--machine", machine, "--log", str(tmp_path / name),
+                     "--no-plot", "--jobs", "1"]) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        import re
+        assert re.search(message, err), err
+    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.name in before}
+    assert after == before
+    capsys.readouterr()
+    assert main(["refine", str(prog), "--machine", machine, "--log",
+                 str(tmp_path / "run1.csv"), "--gain", "0", "--jobs", "1"]) == 2
+    assert "--gain" in capsys.readouterr().err
