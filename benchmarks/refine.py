@@ -17,7 +17,6 @@ table, and whether any axis got worse from one iteration to the next.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import tempfile
@@ -44,6 +43,8 @@ PROGRAMS = ("circle3d", "fan", "pocket", "drill_pocket")
 PLANTS = ("lugre_strict", "maxwell_slip_strict", "lugre_presliding_0p5um",
           "lugre_presliding_8um", "backlash_cutting")
 JITTER_S = 0.002
+#: --smoke: a square corner out and back (X and Y reversals), ~2.7 s.
+SMOKE_PART = "G21 G90 G94 G17\nG64 P0.01\nF1200\nG1 X10\nG1 Y5\nG1 X0 Y0\nM2\n"
 DAC_LIMIT_V = 10.0
 
 
@@ -68,21 +69,21 @@ def main(argv=None) -> int:
                     help="NMPFP back end (piqp: the fast one; the main job's default is clarabel)")
     ap.add_argument("--seed", type=int, default=19)
     ap.add_argument("--smoke", action="store_true",
-                    help="the first 1.5 s of circle3d on lugre_strict, for CI")
+                    help="a 2.7 s part (SMOKE_PART) on lugre_strict, for CI")
     args = ap.parse_args(argv)
     machine = load_machine(ROOT / "machines" / "mill.yaml")
-    programs = ["circle3d"] if args.smoke else args.programs.split(",")
+    programs = ["smoke"] if args.smoke else args.programs.split(",")
     plants = ["lugre_strict"] if args.smoke else args.plants.split(",")
     worst_red = {}
     worsened = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for ip, prog in enumerate(programs):
-            ref = program_reference(ROOT / "samples" / f"{prog}.nc", machine)
+            path = ROOT / "samples" / f"{prog}.nc"
             if args.smoke:
-                k = 1500
-                ref = dataclasses.replace(ref, t_s=ref.t_s[:k], position_mm=ref.position_mm[:k],
-                                          line=ref.line[:k])
+                path = folder / "smoke.nc"
+                path.write_text(SMOKE_PART)
+            ref = program_reference(path, machine)
             t0 = time.perf_counter()
             base = compensate(ref, machine, solver=args.solver).u_c_V
             print(f"== {prog}: {len(ref)} samples, NMPFP table in "
@@ -119,7 +120,6 @@ def main(argv=None) -> int:
                     if not moving[j]:
                         continue
                     print(f"   {a:<5}" + "".join(f"{v:8.2f}" for v in m[:, j])
-                          + "".join(f"{v:7.1f}%" for v in red[1:, j]).replace("%", " %")[:0]
                           + f"{red[1, j]:10.1f}%{red[2, j]:7.1f}%{red[3, j]:7.1f}%")
                     worst_red[(prog, pname, a)] = red[3, j]
                     for i in (2, 3):

@@ -21,15 +21,30 @@ learning gain γ < 1 the target is the model's own last prediction moved by γ o
 measured shortfall, P_m(u) = P_m(u_j) + γ·(P* − P_j): the update is damped, but its fixed
 point is still P_j = P* (a gain on d̄ alone, o = γ·d̄, would converge to a biased table).
 
+**Where the model is blind.** While eq. (7) sticks, u_c moves nothing in the model
+(its sensitivity is zero), but a real drive creeps under it (pre-sliding: a u_c ramped
+down on a still axis moves the table by micrometres). So the error still predicted after
+the NMPFP step, e = R − (P_m(u) + d̄), is corrected by one norm-optimal step through the
+friction-free closed loop (eq. 9), whose response H(f) from u_c to P is what a sliding
+or pre-sliding drive does to first order:
+
+    Δu = γ · IFFT[ H* E / (|H|² + LINEAR_REGULARISER · max|H|²) ]     (whole run, zero phase)
+
+then projected onto the Δū bound (and back to zero at the end, at the Δū rate). The
+regulariser keeps the step finite where H vanishes (the integrator: H(0) = 0).
+Measured on circle3d on the strict plant (benchmarks/refine.py) this step is what makes
+two iterations enough; the nonlinear model alone left the rest creep untouched.
+
 **Filter cut-off.** Where the axis' response to u_c, |P(f)/u_c(f)| of the closed loop
 (eq. 6), has fallen to CUTOFF_SHARE of its peak above the peak: beyond it a table can
 hardly move the axis (the Δū bound adds to that), so what a log shows there is
 measurement noise and timing jitter, which a learning loop would otherwise feed back
 into the next table. One cut-off per axis, from the machine file.
 
-**Guard rail.** Per axis, the predicted next-run error R − (P_m(u_new) + d̄) must be below
-the run's own, R − (P_m(u_j) + d̄) (the same filtered d̄ on both sides); otherwise the
-axis keeps the table it ran with, and the result says so.
+**Guard rail.** Per axis, the predicted next-run error (R − (P_m(u_new) + d̄), less the
+linear step's H·Δu) must be below the run's own, R − (P_m(u_j) + d̄) (the same filtered
+d̄ on both sides); otherwise the axis keeps the table it ran with, and the result says
+so. The linear step is kept only where it lowers the max of its own prediction.
 """
 
 from __future__ import annotations
@@ -50,8 +65,14 @@ from postproc.refine.align import AlignedRun
 CUTOFF_SHARE = 0.1
 #: Order of the Butterworth low-pass (run forwards and backwards: twice this in effect).
 FILTER_ORDER = 2
-#: γ, the learning gain.
-DEFAULT_GAIN = 1.0
+#: γ, the learning gain (benchmarks/refine.py: 1.0 overshoots at the rests of circle3d on
+#: the strict plant, 0.5 converges in two iterations).
+DEFAULT_GAIN = 0.5
+#: λ of the linear step relative to max|H|².
+LINEAR_REGULARISER = 0.01
+#: Samples of the friction-free impulse response (the slowest closed-loop mode is the
+#: integrator's, T_v of the machine file: ~0.1 s).
+IMPULSE_SAMPLES = 4000
 #: An axis whose reference moves less than this (mm) is not moving: nothing to learn.
 MOVING_MM = 1e-6
 
@@ -124,6 +145,44 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_Hz: float, Ts_s: float) -> np.ndarr
     return sosfiltfilt(sos, x, padtype="constant" if pad > 0 else None, padlen=pad)
 
 
+def impulse_response_mm_per_V(model: AxisModel, n: int = IMPULSE_SAMPLES) -> np.ndarray:
+    """P(k) of the friction-free closed loop (eq. 9) after u_c = 1 V at k = 0 only, (n,) mm/V."""
+    imp = np.zeros(n)
+    imp[0] = 1.0
+    return simulate_axis(model, np.zeros(n), imp, friction=False).position_mm
+
+
+def rate_limited(u_V: np.ndarray, du_max_V: float) -> np.ndarray:
+    """``u_V`` followed from 0 as closely as |Δu| ≤ Δū allows, ending at 0 at that rate, (N,)."""
+    from postproc.nmpfp.compensate import ramp_to_zero
+    from postproc.nmpfp.scp import tracking_increments
+
+    z = tracking_increments(0.0, u_V, du_max_V)
+    out = np.cumsum(z) * du_max_V
+    if ramp_to_zero(out, du_max_V) < 0:
+        out[:] = 0.0                        # never: the table starts at 0 within the rate
+    return out
+
+
+def linear_step(model: AxisModel, error_mm: np.ndarray, gain: float, Ts_s: float,
+                cutoff_Hz: float) -> np.ndarray:
+    """The norm-optimal Δu_c (V) that the friction-free loop says removes ``gain`` × the
+    (low-passed) error R − P, (N,) -> (N,) (module docstring)."""
+    n = error_mm.shape[0]
+    h = impulse_response_mm_per_V(model)
+    nfft = 1 << int(np.ceil(np.log2(n + h.shape[0])))
+    H = np.fft.rfft(h, nfft)
+    lam = LINEAR_REGULARISER * float(np.max(np.abs(H))) ** 2
+    e = zero_phase_lowpass(error_mm, cutoff_Hz, Ts_s)
+    return gain * np.fft.irfft(np.conj(H) * np.fft.rfft(e, nfft) / (np.abs(H) ** 2 + lam),
+                               nfft)[:n]
+
+
+def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
+    """H·Δu: the friction-free loop's position change for a change of u_c, (N,) mm."""
+    return simulate_axis(model, np.zeros(du_V.shape[0]), du_V, friction=False).position_mm
+
+
 def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
            table_uc_V: np.ndarray | None = None, *, gain: float = DEFAULT_GAIN,
            cutoff_Hz: Sequence[float] | None = None, solver: str = "clarabel",
@@ -194,21 +253,30 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     predicted = np.zeros((n, 3))
     learned = (R - (model_old + d)) * 1e3
     kept = np.zeros(3, dtype=bool)
+    du_max = machine.nmpfp.du_max_V
     for j, m in enumerate(models):
         if not moving[j]:
             continue
-        predicted[:, j] = (R[:, j] - (simulate_axis(m, R[:, j], u_new[:, j]).position_mm
-                                      + d[:, j])) * 1e3
+        rest = R[:, j] - (simulate_axis(m, R[:, j], u_new[:, j]).position_mm + d[:, j])
+        u_lin = rate_limited(u_new[:, j] + linear_step(m, rest, gain, Ts, cut[j]), du_max)
+        rest_lin = rest - linear_response_mm(m, u_lin - u_new[:, j])
+        if np.abs(rest_lin).max() < np.abs(rest).max():
+            u_new[:, j], rest = u_lin, rest_lin
+        predicted[:, j] = rest * 1e3
         if np.abs(predicted[:, j]).max() >= np.abs(learned[:, j]).max():
             kept[j] = True
             u_new[:, j] = old[:, j]
             predicted[:, j] = (R[:, j] - (simulate_axis(m, R[:, j], old[:, j]).position_mm
                                           + d[:, j])) * 1e3
-    if kept.any():
+    if kept.any() or not np.array_equal(u_new, comp.u_c_V):
         err = np.empty((n, 3))
         for j, m in enumerate(models):
             err[:, j] = (R[:, j] - simulate_axis(m, R[:, j], u_new[:, j]).position_mm) * 1e3
         stats = dict(comp.stats, kept_axes=[AXIS_NAMES[j] for j in np.flatnonzero(kept)])
+        for j, a in enumerate(AXIS_NAMES):
+            if a in stats.get("axes", {}):
+                stats["axes"][a] = dict(stats["axes"][a],
+                                        error_comp_max_um=float(np.abs(err[:, j]).max()))
         comp = Compensation(reference=reference, u_c_V=u_new, error_none_um=comp.error_none_um,
                             error_comp_um=err, stats=stats)
     shifts = np.array([r.table_shift_s for r in runs])
