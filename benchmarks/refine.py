@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     worsened = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        for ip, prog in enumerate(programs):
+        for prog in programs:
             path = ROOT / "samples" / f"{prog}.nc"
             if args.smoke:
                 path = folder / "smoke.nc"
@@ -89,9 +89,10 @@ def main(argv=None) -> int:
             print(f"== {prog}: {len(ref)} samples, NMPFP table in "
                   f"{time.perf_counter() - t0:.1f} s", flush=True)
             moving = np.ptp(ref.position_mm, axis=0) > 1e-6
-            for iq, pname in enumerate(plants):
+            for pname in plants:
                 plant = load_plant(ROOT / "machines" / "plants" / f"{pname}.yaml")
-                rng = np.random.default_rng([args.seed, ip, iq])
+                # seeds by name: a part's runs do not depend on which others are benchmarked
+                rng = np.random.default_rng([args.seed, *map(ord, prog), *map(ord, pname)])
                 t0 = time.perf_counter()
                 none = run_table(ref, machine, plant, np.zeros((len(ref), 3)),
                                  seed=int(rng.integers(1, 2**31))).error_um

@@ -27,11 +27,10 @@ STRICT = load_plant(ROOT / "machines" / "plants" / "lugre_strict.yaml")
 
 
 @pytest.fixture(scope="module")
-def job(mill, tmp_path_factory):
+def job(mill, tmp_path_factory, short_part_text):
     """The short part's reference and its main-job table (piqp: the fast back end)."""
-    from tests.conftest import SHORT_PART
     p = tmp_path_factory.mktemp("part") / "part.nc"
-    p.write_text(SHORT_PART)
+    p.write_text(short_part_text)
     ref = program_reference(p, mill)
     return p, ref, compensate(ref, mill, solver="piqp").u_c_V
 
