@@ -31,9 +31,9 @@ or pre-sliding drive does to first order:
     Δu = γ · IFFT[ H* E / (|H|² + LINEAR_REGULARISER · max|H|²) ]     (whole run, zero phase)
 
 then projected onto the Δū bound (and back to zero at the end, at the Δū rate). The
-regulariser keeps the step finite where H vanishes (the integrator: H(0) = 0).
-Measured on circle3d on the strict plant (benchmarks/refine.py) this step is what makes
-two iterations enough; the nonlinear model alone left the rest creep untouched.
+regulariser keeps the step finite where H vanishes (the integrator: H(0) = 0). Without
+this step the NMPFP update alone leaves the creep at the rests where it was
+(benchmarks/refine.py and the README give the figures).
 
 **Filter cut-off.** Where the axis' response to u_c, |P(f)/u_c(f)| of the closed loop
 (eq. 6), has fallen to CUTOFF_SHARE of its peak above the peak: beyond it a table can
@@ -65,8 +65,8 @@ from postproc.refine.align import AlignedRun
 CUTOFF_SHARE = 0.1
 #: Order of the Butterworth low-pass (run forwards and backwards: twice this in effect).
 FILTER_ORDER = 2
-#: γ, the learning gain (benchmarks/refine.py: 1.0 overshoots at the rests of circle3d on
-#: the strict plant, 0.5 converges in two iterations).
+#: γ, the learning gain: 1 overshoots where the model is furthest from the drive (the
+#: rests), so half of the measured shortfall is learned per run (README: refine).
 DEFAULT_GAIN = 0.5
 #: λ of the linear step relative to max|H|².
 LINEAR_REGULARISER = 0.01
