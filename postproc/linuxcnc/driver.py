@@ -78,8 +78,11 @@ def main():
         c.wait_complete()
     c.program_open(job["program"])
     c.wait_complete()
-    sampler = subprocess.Popen(["halsampler", "-c", "0"], stdout=open(job["samples_path"], "w"),
-                               stderr=subprocess.DEVNULL)
+    sampler = subprocess.Popen(["halsampler", "-c", str(job.get("record_channel", 0))],
+                               stdout=open(job["samples_path"], "w"), stderr=subprocess.DEVNULL)
+    # the writer's logger (channel 0), captured as its HAL file tells a user to
+    logger = (subprocess.Popen(["halsampler", "-c", "0", "-t"], stdout=open(job["log_path"], "w"),
+                               stderr=subprocess.DEVNULL) if job.get("log_path") else None)
     try:
         time.sleep(0.2)
         # "abort_after_s": abort the first run that long after AUTO_RUN, then run again
@@ -113,11 +116,14 @@ def main():
             subprocess.run(["halcmd", "show", "pin", "streamer", "postproc"], stdout=f)
             subprocess.run(["halcmd", "show", "thread"], stdout=f)
     finally:
-        sampler.send_signal(signal.SIGINT)
-        try:
-            sampler.wait(5)
-        except subprocess.TimeoutExpired:
-            sampler.kill()
+        for p in (sampler, logger):
+            if p is None:
+                continue
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
     return 0
 
 

@@ -130,13 +130,15 @@ def _stream_lines(n_rows: int, thread: str, stream_name: str) -> list[str]:
 
 
 def hal_text(n_rows: int, digital_out: int, bias_pins: dict[str, str], thread: str,
-             stream_name: str, comment: list[str], preroll_s: float = 0.0) -> str:
+             stream_name: str, comment: list[str], preroll_s: float = 0.0,
+             log: list[str] | None = None) -> str:
     """``<stem>.hal``: streamer, its nets to the bias pins, the gate logic, the stream.
 
     With ``preroll_s`` > 0, a ``oneshot`` holds ``motion.feed-inhibit`` for that long from
     each rising edge of the gate: the segment's first move waits while the stream already
     plays, so NMPFP can raise u_c before the axes move (LinuxCNC starts a move with a step
-    of acceleration; u_c may change only by Δū per period).
+    of acceleration; u_c may change only by Δū per period). ``log``: the logger's lines
+    (:func:`log_lines`), added last.
     """
     lines = [f"# {c}" for c in comment]
     lines += _stream_lines(n_rows, thread, stream_name)
@@ -165,7 +167,51 @@ def hal_text(n_rows: int, digital_out: int, bias_pins: dict[str, str], thread: s
             "net postproc-uc-dout => postproc-preroll.in",
             "net postproc-uc-preroll postproc-preroll.out => motion.feed-inhibit",
         ]
-    return "\n".join(lines + [""])
+    return "\n".join(lines + (log or []) + [""])
+
+
+#: The logger's sampler line starts so (the controller run extends it with its own channel).
+LOG_LOADRT = "loadrt sampler depth="
+#: Its FIFO depth, servo periods: what halsampler may fall behind (16 s at 1 kHz).
+LOG_DEPTH = 16384
+
+
+def log_lines(stem: str, names: list[str], scale: float, thread: str) -> list[str]:
+    """The logger of ``<stem>.hal``: a ``sampler`` recording the run log every servo period.
+
+    Channels, in the run-log order of :mod:`postproc.identify.log` (12 floats):
+    ``x_cmd_mm x_meas_mm x_u_V x_uc_V y_cmd_mm …``; cmd, meas and u are the user's signals
+    ``names`` (3 per axis, :func:`postproc.identify.plan.hal_signal_names`), u_c is the
+    stream's own ``postproc-uc-<axis>``. u and u_c are in controller output units on HAL;
+    with ``scale`` (units per V) other than 1 a ``scale`` component divides them by it, so
+    the log is in V. Added last, so it samples after the PID in the same period.
+    """
+    lines = ["# Logger (controller.linuxcnc.log): one row per servo period in the run-log",
+             "# format of postproc refine (postproc/identify/log.py): x_cmd_mm x_meas_mm x_u_V",
+             "# x_uc_V y_cmd_mm ... z_uc_V. Capture while the program runs:",
+             f"#   halsampler -c 0 -t > {stem}.log",
+             f"# then: postproc refine {stem}.nc --machine M --log {stem}.log",
+             f"{LOG_LOADRT}{LOG_DEPTH} cfg={'f' * 4 * len(AXIS_NAMES)}"]
+    conv = []
+    for j, axis in enumerate(AXIS_NAMES):
+        a = axis.lower()
+        cmd, meas, u = names[3 * j:3 * j + 3]
+        sources = [cmd, meas, u, f"postproc-uc-{a}"]
+        if scale != 1.0:
+            for i in (2, 3):
+                comp = f"postproc-log-{'u' if i == 2 else 'uc'}-{a}"
+                conv.append((comp, sources[i]))
+                sources[i] = comp
+        for i, src in enumerate(sources):
+            lines.append(f"net {src} => sampler.0.pin.{4 * j + i}")
+    if conv:
+        lines = (lines[:6] + [f"loadrt scale names={','.join(c for c, _ in conv)}"]
+                 + lines[6:])
+        for comp, src in conv:
+            lines += [f"setp {comp}.gain {1.0 / scale:.12g}", f"net {src} => {comp}.in",
+                      f"net {comp} {comp}.out", f"addf {comp} {thread}"]
+    lines.append(f"addf sampler.0 {thread}")
+    return lines
 
 
 def rearm_text(n_rows: int, thread: str, stream_name: str) -> str:

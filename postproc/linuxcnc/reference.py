@@ -34,6 +34,7 @@ import numpy as np
 
 from postproc.canon import Compensation, Reference
 from postproc.errors import InputError
+from postproc.identify.plan import hal_signal_names
 from postproc.linuxcnc import hal as lhal
 from postproc.linuxcnc import ini as lini
 from postproc.linuxcnc import program as lprog
@@ -98,8 +99,11 @@ def copy_files(source: str, segs: tuple[lprog.Segment, ...], stem: str,
     return {
         f"{stem}.linuxcnc.ngc": lprog.program_copy(source, segs, opts["digital_out"],
                                                    opts["settle_s"], opts["rearm_m_code"]),
-        f"{stem}.hal": lhal.hal_text(len(rows), opts["digital_out"], opts["bias_pins"],
-                                     opts["thread"], stream_name, comment, opts["preroll_s"]),
+        f"{stem}.hal": lhal.hal_text(
+            len(rows), opts["digital_out"], opts["bias_pins"], opts["thread"], stream_name,
+            comment, opts["preroll_s"],
+            lhal.log_lines(stem, hal_signal_names(opts["log_signals"]),
+                           opts["output_scale_per_V"], opts["thread"]) if opts["log"] else None),
         f"{stem}.rearm.hal": lhal.rearm_text(len(rows), opts["thread"], f"{stem}.stream"),
         f"{stem}.stream": buf.getvalue(),
         f"M{opts['rearm_m_code']}": lhal.REARM_SCRIPT,
@@ -152,9 +156,10 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
     user_ini = user_ini_of(opts, machine)      # refused before LinuxCNC is even looked for
     version = linuxcnc_version()
     stem = program_path.stem
+    # the logger (a sampler) does not change the motion: the run and its key leave it out
     files = copy_files(source, segs, stem, [np.zeros((0, 3))] * len(segs),
                        {**opts, "bias_pins": {"X": "pid.0.bias", "Y": "pid.1.bias",
-                                              "Z": "pid.2.bias"}},
+                                              "Z": "pid.2.bias"}, "log": False},
                        f"{stem}.stream")
     # keyed by what LinuxCNC runs: the copy and the HAL file themselves (so any change of
     # their rules invalidates it), the machine file, the user's INI and LinuxCNC's version

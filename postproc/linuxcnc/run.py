@@ -17,6 +17,7 @@ import fcntl
 import json
 import os
 import pwd
+import re
 import shutil
 import signal
 import subprocess
@@ -35,6 +36,8 @@ from postproc.linuxcnc.ini import UserIni
 from postproc.config import Machine
 
 DRIVER_NAME = "postproc-linuxcnc-driver"
+#: The recorder's FIFO depth, servo periods (start-up is buffered until halsampler reads).
+RECORD_DEPTH = 16384
 LOCK_PATH = Path(tempfile.gettempdir()) / "postproc-linuxcnc.lock"
 #: The one Python with LinuxCNC's modules (Debian's linuxcnc-uspace installs them there).
 SYSTEM_PYTHON = "/usr/bin/python3"
@@ -112,7 +115,7 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
              progress: Callable[[float, float], None] | None = None,
              keep: Path | None = None, abort_after_s: float | None = None,
              time_scale: int = 1, user_ini: UserIni | None = None,
-             ini_hal: str = "sim") -> Recording:
+             ini_hal: str = "sim", log_to: Path | None = None) -> Recording:
     """Run ``program_name`` (one of ``files``) in a fresh headless LinuxCNC simulator.
 
     Parameters
@@ -141,6 +144,10 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
         :mod:`postproc.linuxcnc.ini`) instead of the simulator made from ``machine``.
     ini_hal : str
         With ``user_ini``: ``sim`` (postproc's loop-back joints) or ``user`` (its HAL files).
+    log_to : Path, optional
+        Where to put the run log when ``stream.hal`` has the writer's logger
+        (``halsampler -c 0 -t``, as a user captures it). HAL loads a module once, so the
+        logger's ``loadrt sampler`` line gets the recorder's channel appended (channel 1).
 
     Returns
     -------
@@ -153,6 +160,9 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
     """
     version = linuxcnc_version()
     work, env = _prepare_folder()
+    files, record_channel = _with_recorder_channel(files)
+    if record_channel == 0 and log_to is not None:
+        raise LinuxCNCError("log_to needs the writer's logger in stream.hal")
     try:
         for name, data in files.items():
             path = work / name
@@ -177,7 +187,7 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
                                     str(work), ini_hal)
         (work / "postproc.ini").write_text(ini)
         (work / "sim.hal").write_text(sim.sim_hal_text(machine, num_dio))
-        (work / "record.hal").write_text(sim.record_hal_text(16384))
+        (work / "record.hal").write_text(sim.record_hal_text(RECORD_DEPTH, record_channel))
         (work / "sim.var").write_text(sim.var_text(machine))
         (work / "sim.tbl").write_text(sim.tool_table_text(machine))
         timeout_s = 3.0 * expected_s + 30.0
@@ -185,7 +195,8 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
             "program": str(work / program_name), "samples_path": str(work / "samples.txt"),
             "status_path": str(work / "status.txt"), "progress_path": str(work / "progress.txt"),
             "timeout_s": timeout_s, "abort_after_s": abort_after_s,
-            "time_scale": time_scale}))
+            "time_scale": time_scale, "record_channel": record_channel,
+            "log_path": str(work / "run.log") if record_channel else None}))
         for p in work.iterdir():
             if os.geteuid() == 0:
                 os.chown(p, int(env["RTAPI_UID"]), -1)
@@ -199,6 +210,8 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
                 raise LinuxCNCError(f"the headless LinuxCNC run of {program_name} did not "
                                     f"finish: {status.strip() or 'no status'}")
             rec = _read_samples(work / "samples.txt", machine.sample_period_s, version)
+            if log_to is not None:
+                shutil.copyfile(work / "run.log", log_to)
             if not rec.gate.any():       # every program copy raises the gate
                 raise LinuxCNCError(f"the headless LinuxCNC run of {program_name} recorded "
                                     f"{len(rec)} servo periods but the gate never went on "
@@ -216,6 +229,24 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
         if keep is not None:
             shutil.copytree(work, keep, dirs_exist_ok=True)
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _with_recorder_channel(files: dict[str, str | bytes]) -> tuple[dict[str, str | bytes], int]:
+    """``files`` with the recorder's channel added to the logger's sampler, if it has one.
+
+    Returns the files and the recorder's sampler channel (0: the recorder loads sampler).
+    """
+    hal = files.get("stream.hal")
+    if not isinstance(hal, str):
+        return files, 0
+    lines = hal.split("\n")
+    for i, line in enumerate(lines):
+        m = re.fullmatch(r"loadrt sampler depth=(\S+) cfg=(\S+)", line.strip())
+        if m:
+            lines[i] = (f"loadrt sampler depth={m.group(1)},{RECORD_DEPTH} "
+                        f"cfg={m.group(2)},{sim.record_cfg()}")
+            return {**files, "stream.hal": "\n".join(lines)}, m.group(1).count(",") + 1
+    return files, 0
 
 
 def _run_linuxcnc(work: Path, env: dict[str, str], timeout_s: float, expected_s: float,

@@ -72,37 +72,58 @@ def ini_text(machine: Machine, driver: str, halfiles: list[str], user_m_path: st
 
 
 def sim_hal_text(machine: Machine, num_dio: int) -> str:
-    """Motion, the loop-back joints with their ``pid``, E-stop and tool-change loops."""
+    """Motion, the loop-back joints with their ``pid``, E-stop and tool-change loops.
+
+    Signals carry pncconf's names (``x-pos-cmd``, ``x-pos-fb``, ``x-output``), the
+    logger's defaults. The feedback is the command copied by a ``lowpass`` of gain 1 after
+    ``motion`` (a signal has one writer): the pid sees this period's, motion the last
+    period's, as from an encoder read at the start of the period.
+    """
     n = len(AXIS_NAMES)
+    fb = [f"postproc-sim-fb-{a.lower()}" for a in AXIS_NAMES]
     lines = ["# postproc: simulator HAL (loop-back joints, a pid per joint for pid.N.bias)",
              "loadrt [KINS]KINEMATICS",
              "loadrt [EMCMOT]EMCMOT servo_period_nsec=[EMCMOT]SERVO_PERIOD "
              f"num_joints=[KINS]JOINTS num_dio={num_dio}",
              f"loadrt pid num_chan={n}",
+             f"loadrt lowpass names={','.join(fb)}",
              "addf motion-command-handler servo-thread",
              "addf motion-controller servo-thread"]
-    for j in range(n):
-        lines += [f"addf pid.{j}.do-pid-calcs servo-thread",
+    for j, a in enumerate(AXIS_NAMES):
+        a = a.lower()
+        lines += [f"addf {fb[j]} servo-thread", f"setp {fb[j]}.gain 1",
+                  f"addf pid.{j}.do-pid-calcs servo-thread",
                   f"setp pid.{j}.Pgain 0", f"setp pid.{j}.Igain 0", f"setp pid.{j}.Dgain 0",
                   f"setp pid.{j}.FF0 0", f"setp pid.{j}.FF1 0",
-                  f"net j{j}-pos joint.{j}.motor-pos-cmd => joint.{j}.motor-pos-fb "
-                  f"pid.{j}.command pid.{j}.feedback",
-                  f"net j{j}-enable joint.{j}.amp-enable-out => pid.{j}.enable"]
+                  f"net {a}-pos-cmd joint.{j}.motor-pos-cmd => pid.{j}.command {fb[j]}.in",
+                  f"net {a}-pos-fb {fb[j]}.out => joint.{j}.motor-pos-fb pid.{j}.feedback",
+                  f"net {a}-output pid.{j}.output",
+                  f"net {a}-enable joint.{j}.amp-enable-out => pid.{j}.enable"]
     lines += ["net estop-loop iocontrol.0.user-enable-out => iocontrol.0.emc-enable-in",
               "net tool-prep iocontrol.0.tool-prepare => iocontrol.0.tool-prepared",
               "net tool-change iocontrol.0.tool-change => iocontrol.0.tool-changed", ""]
     return "\n".join(lines)
 
 
-def record_hal_text(depth: int) -> str:
-    """The sampler recording :data:`RECORD` at the end of every servo period."""
-    cfg = "".join(t for _, t, _ in RECORD)
-    lines = ["# postproc: record the commanded trajectory and the stream every servo period",
-             f"loadrt sampler depth={depth} cfg={cfg}"]
+def record_cfg() -> str:
+    """The recorder's sampler ``cfg`` string."""
+    return "".join(t for _, t, _ in RECORD)
+
+
+def record_hal_text(depth: int, channel: int = 0) -> str:
+    """The sampler recording :data:`RECORD` at the end of every servo period.
+
+    ``channel`` > 0: the sampler is already loaded with this channel (HAL loads a
+    module once; see :func:`postproc.linuxcnc.run.run_copy` and the writer's logger).
+    """
+    s = f"sampler.{channel}"
+    lines = ["# postproc: record the commanded trajectory and the stream every servo period"]
+    if channel == 0:
+        lines.append(f"loadrt sampler depth={depth} cfg={record_cfg()}")
     for i, (_, _, src) in enumerate(RECORD):
-        lines.append(f"net {src[1:]} => sampler.0.pin.{i}" if src.startswith("=")
-                     else f"net postproc-rec-{i} {src} => sampler.0.pin.{i}")
-    lines += ["addf sampler.0 servo-thread", ""]
+        lines.append(f"net {src[1:]} => {s}.pin.{i}" if src.startswith("=")
+                     else f"net postproc-rec-{i} {src} => {s}.pin.{i}")
+    lines += [f"addf {s} servo-thread", ""]
     return "\n".join(lines)
 
 

@@ -36,7 +36,10 @@ ramp up before the axes move; 0 turns it off where the configuration drives feed
 ``ini`` (the user's LinuxCNC INI: the controller run takes its servo period, limits and
 planner settings, checked against the machine file; :mod:`postproc.linuxcnc.ini`) and
 ``ini_hal`` (``sim``, default: its HAL files are replaced by loop-back joints; ``user``:
-they run as they are).
+they run as they are), ``log`` (false; true adds the run logger of ``postproc refine`` to
+``<stem>.hal``: :func:`postproc.linuxcnc.hal.log_lines`) and ``log_signals`` (the
+configuration's signals it samples, patterns as ``postproc identify --hal-cmd`` takes;
+pncconf's names by default).
 """
 
 from __future__ import annotations
@@ -51,8 +54,9 @@ from postproc.canon import Compensation
 from postproc.errors import InputError
 from postproc.config import Machine
 from postproc.writers._common import check_compensation
-from postproc.writers._options import (Option, axis_map, choice, integer, number, read_options,
-                                       text)
+from postproc.identify.plan import HAL_SIGNALS, hal_signal_names
+from postproc.writers._options import (Option, axis_map, boolean, choice, integer, number,
+                                       read_options, text)
 
 NAME = "linuxcnc"
 _PIN = re.compile(r"^[A-Za-z0-9_.\-]+$")
@@ -60,6 +64,19 @@ _PIN = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 def _pin_name(v: Any) -> str | None:
     return None if isinstance(v, str) and _PIN.match(v) else "must be a HAL pin name"
+
+
+def _log_signals(v: Any) -> str | None:
+    if not isinstance(v, dict) or not all(isinstance(x, str) for x in v.values()):
+        return "must be a mapping of cmd_mm, meas_mm, u_V to HAL signal name patterns"
+    unknown = sorted(set(v) - set(HAL_SIGNALS))
+    if unknown:
+        return f"has unknown key {unknown[0]!r}; keys are {', '.join(HAL_SIGNALS)}"
+    try:
+        hal_signal_names(v)
+    except InputError as exc:
+        return str(exc)
+    return None
 
 
 OPTIONS: dict[str, Option] = {
@@ -76,6 +93,11 @@ OPTIONS: dict[str, Option] = {
     "preroll_s": Option(0.1, number(at_least=0.0),
                         "s, motion.feed-inhibit held from each gate edge while u_c ramps up "
                         "(0: off, if the configuration uses feed-inhibit)"),
+    "log": Option(False, boolean(), "add the run logger to <stem>.hal (a sampler of the "
+                                    "commanded and measured position, u and u_c per period)"),
+    "log_signals": Option(dict(HAL_SIGNALS), _log_signals,
+                          "the configuration's HAL signals the logger samples: patterns "
+                          "with {axis} or {joint} for cmd_mm, meas_mm, u_V"),
     "ini": Option("", text(), "the user's LinuxCNC INI the controller run takes its motion "
                               "settings from (relative to the machine file)"),
     "ini_hal": Option("sim", choice("sim", "user"),

@@ -402,7 +402,7 @@ def _have_linuxcnc() -> bool:
 needs_linuxcnc = pytest.mark.skipif(not _have_linuxcnc(), reason="LinuxCNC not installed")
 
 
-def _job(tmp_path: Path, stem: str):
+def _job(tmp_path: Path, stem: str, machine: Path = ROOT / "machines" / "mill.yaml"):
     """The main job with the linuxcnc writer on a sample part; its outputs and run."""
     work = tmp_path / stem
     work.mkdir()
@@ -410,7 +410,7 @@ def _job(tmp_path: Path, stem: str):
     env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT), "XDG_CACHE_HOME": str(tmp_path),
            "OPENBLAS_NUM_THREADS": "1", "HOME": str(tmp_path)}
     r = subprocess.run([sys.executable, "-m", "postproc", str(work / f"{stem}.nc"),
-                        "--machine", str(ROOT / "machines" / "mill.yaml"), "--writers",
+                        "--machine", str(machine), "--writers",
                         "linuxcnc", "--quiet", "--no-plot"], capture_output=True, text=True,
                        env=env)
     assert r.returncode == 0, r.stderr
@@ -547,3 +547,95 @@ def test_reference_from_the_users_own_ini(tmp_path, monkeypatch):
     assert _motion_end(cref) > _motion_end(generated) + 10
     assert lref.controller_reference(prog, no_blend, linuxcnc.options(no_blend),
                                      expected_s=5.0).cached
+
+
+# --------------------------------------------------------------------------- the run logger
+def test_logger_samples_the_run_log_columns_in_order():
+    opts = {**linuxcnc.options(MACHINE), "log": True}
+    segs = _segments(PROGRAM)
+    files = lref.copy_files(PROGRAM, segs, "part", [np.zeros((4, 3))] * len(segs), opts,
+                            "part.stream")
+    hal = files["part.hal"].splitlines()
+    loadrt = hal.index("loadrt sampler depth=16384 cfg=" + "f" * 12)
+    nets = [ln for ln in hal[loadrt:] if ln.startswith("net ")]
+    want = [sig for a in "xyz" for sig in (f"{a}-pos-cmd", f"{a}-pos-fb", f"{a}-output",
+                                           f"postproc-uc-{a}")]
+    assert nets == [f"net {sig} => sampler.0.pin.{i}" for i, sig in enumerate(want)]
+    assert hal[-1] == "addf sampler.0 servo-thread"       # after the pid: this period's u
+    assert "halsampler -c 0 -t > part.log" in files["part.hal"]
+    assert "scale" not in files["part.hal"]
+    # controller units: u and u_c are divided by output_scale_per_V on their way to the log
+    files = lref.copy_files(PROGRAM, segs, "part", [np.zeros((4, 3))] * len(segs),
+                            {**opts, "output_scale_per_V": 4.0,
+                             "log_signals": {"u_V": "{axis}-dac"}}, "part.stream")
+    hal = files["part.hal"].splitlines()
+    assert "net postproc-log-u-y => sampler.0.pin.6" in hal
+    assert "net y-dac => postproc-log-u-y.in" in hal and "setp postproc-log-u-y.gain 0.25" in hal
+    assert hal.index("addf postproc-log-uc-z servo-thread") < hal.index("addf sampler.0 "
+                                                                        "servo-thread")
+    # off by default; the controller run never has it (it does not change the motion)
+    assert "sampler" not in lref.copy_files(PROGRAM, segs, "part", [np.zeros((4, 3))] * 2,
+                                            linuxcnc.options(MACHINE), "s")["part.hal"]
+
+
+def test_logger_options_are_checked(tmp_path):
+    from postproc.errors import MachineFileError
+
+    m = _machine_with(tmp_path, "{log: yes please}")
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.log: must be true"):
+        linuxcnc.options(m)
+    m = _machine_with(tmp_path, "{log: true, log_signals: {u_V: out}}")
+    with pytest.raises(MachineFileError, match=r"log_signals.*same name twice"):
+        linuxcnc.options(m)
+    m = _machine_with(tmp_path, "{log: true, log_signals: {uc_V: '{axis}-uc'}}")
+    with pytest.raises(MachineFileError, match=r"log_signals: has unknown key 'uc_V'"):
+        linuxcnc.options(m)
+
+
+def test_controller_run_adds_its_recorder_to_the_loggers_sampler():
+    from postproc.linuxcnc import run as lrun
+    from postproc.linuxcnc import sim
+
+    files, channel = lrun._with_recorder_channel({"stream.hal": "a\nloadrt sampler depth=100 "
+                                                  "cfg=ffff\nb\n"})
+    assert channel == 1
+    assert files["stream.hal"].splitlines()[1] == (f"loadrt sampler depth=100,"
+                                                   f"{lrun.RECORD_DEPTH} cfg=ffff,"
+                                                   f"{sim.record_cfg()}")
+    assert lrun._with_recorder_channel({"stream.hal": "a\n"})[1] == 0
+    rec = sim.record_hal_text(10, 1)
+    assert "loadrt" not in rec and "addf sampler.1 servo-thread" in rec
+
+
+@needs_linuxcnc
+@pytest.mark.slow
+def test_logged_run_lines_up_with_the_stream(tmp_path, monkeypatch):
+    from postproc.identify.log import read_run_log
+    from postproc.linuxcnc.run import run_copy
+
+    machine = _machine_with(tmp_path, "{log: true}")
+    work = _job(tmp_path, "fan", Path(machine.source))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    cref = lref.controller_reference(work / "fan.nc", machine, linuxcnc.options(machine),
+                                     expected_s=20.0)
+    assert cref.cached                       # the logger is not part of the controller run
+    comp = _streamed(work, "fan", cref)
+    names = ["fan.linuxcnc.ngc", "fan.hal", "fan.rearm.hal", "fan.stream", "M150"]
+    files = lref.run_files({n: (work / n).read_text() for n in names}, "fan")
+    rec = run_copy(files, names[0], machine, 4, expected_s=20.0, log_to=tmp_path / "fan.log")
+    log = read_run_log(tmp_path / "fan.log", machine.sample_period_s, 10.0)
+    # one log row per recorded servo period, from the same first period
+    n = len(rec)
+    assert n <= len(log) <= n + 300
+    np.testing.assert_allclose(log.cmd_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
+    # the loop-back simulator's feedback is the command one period late
+    np.testing.assert_allclose(log.meas_mm[1:n], rec.position_mm[:n - 1], rtol=0, atol=1e-6)
+    # u_c as applied: the bias the pid saw, and the stream row for its sample
+    np.testing.assert_allclose(log.uc_V[:n], rec.bias, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(log.u_V[:n], rec.bias, rtol=0, atol=1e-6)   # zero pid gains
+    logged = Recording(position_mm=log.cmd_mm[:n], bias=log.uc_V[:n], line=rec.line,
+                       gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
+                       sample_period_s=rec.sample_period_s, version=rec.version)
+    chk = verify.measure(logged, comp, cref)
+    assert chk.lag_periods.tolist() == [0] and chk.max_error < 1e-5
+    assert np.abs(log.uc_V).max() > 0.1
