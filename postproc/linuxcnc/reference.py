@@ -37,6 +37,7 @@ from postproc.errors import InputError
 from postproc.identify.plan import hal_signal_names
 from postproc.linuxcnc import hal as lhal
 from postproc.linuxcnc import ini as lini
+from postproc.linuxcnc import sim as lsim
 from postproc.linuxcnc import program as lprog
 from postproc.linuxcnc.run import Recording, linuxcnc_version, run_copy
 from postproc.config import Machine
@@ -44,7 +45,7 @@ from postproc.config import Machine
 #: Periods between a segment's end row and the end of the gate in the recording.
 MARGIN_PERIODS = 10
 #: Bump when what a recording means changes (invalidates the cache).
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -185,7 +186,8 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
     if rec is None:
         rec = run_copy(run_files(files, stem), f"{stem}.linuxcnc.ngc", machine,
                        max(4, opts["digital_out"] + 1), expected_s=expected_s,
-                       progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"])
+                       progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"],
+                       cmd_signals=cmd_signals(opts))
         _save(cache, rec)
     return from_recording(rec, source, segs, program_path, cached)
 
@@ -197,6 +199,14 @@ def user_ini_of(opts: dict[str, Any], machine: Machine) -> lini.UserIni | None:
     ini = lini.read_ini(opts["ini"])
     lini.check_against(ini, machine)
     return ini
+
+
+def cmd_signals(opts: dict[str, Any]) -> tuple[str, ...]:
+    """The signals of the joints' position commands in the run's HAL: the simulator's, or
+    with the user's own HAL files (``ini_hal: user``) the logger's ``cmd_mm`` signals."""
+    if opts.get("ini") and opts["ini_hal"] == "user":
+        return tuple(hal_signal_names(opts["log_signals"])[0::3])
+    return lsim.CMD_SIGNALS
 
 
 def ini_key(ini: lini.UserIni, ini_hal: str) -> dict[str, str]:

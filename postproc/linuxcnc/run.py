@@ -51,7 +51,7 @@ class LinuxCNCError(InputError):
 class Recording:
     """What the sampler saw, one row per servo period (N periods) from AUTO_RUN to the end.
 
-    position_mm : (N, 3) commanded axis positions X Y Z, mm
+    position_mm : (N, 3) the joints' position commands X Y Z (``motor-pos-cmd``), mm
     bias : (N, 3) the values on the bias signals (controller output units)
     line : (N,) int64, motion.program-line (line of the program copy being executed)
     gate : (N,) bool, motion.digital-out-NN
@@ -115,7 +115,8 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
              progress: Callable[[float, float], None] | None = None,
              keep: Path | None = None, abort_after_s: float | None = None,
              time_scale: int = 1, user_ini: UserIni | None = None,
-             ini_hal: str = "sim", log_to: Path | None = None) -> Recording:
+             ini_hal: str = "sim", log_to: Path | None = None,
+             cmd_signals: tuple[str, ...] = sim.CMD_SIGNALS) -> Recording:
     """Run ``program_name`` (one of ``files``) in a fresh headless LinuxCNC simulator.
 
     Parameters
@@ -148,6 +149,9 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
         Where to put the run log when ``stream.hal`` has the writer's logger
         (``halsampler -c 0 -t``, as a user captures it). HAL loads a module once, so the
         logger's ``loadrt sampler`` line gets the recorder's channel appended (channel 1).
+    cmd_signals : tuple of str
+        The signals of the joints' position commands the recorder samples (the
+        simulator's unless ``ini_hal`` is ``user``: the logger's ``cmd_mm`` signals).
 
     Returns
     -------
@@ -187,7 +191,8 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
                                     str(work), ini_hal)
         (work / "postproc.ini").write_text(ini)
         (work / "sim.hal").write_text(sim.sim_hal_text(machine, num_dio))
-        (work / "record.hal").write_text(sim.record_hal_text(RECORD_DEPTH, record_channel))
+        (work / "record.hal").write_text(sim.record_hal_text(RECORD_DEPTH, record_channel,
+                                                                 cmd_signals))
         (work / "sim.var").write_text(sim.var_text(machine))
         (work / "sim.tbl").write_text(sim.tool_table_text(machine))
         timeout_s = 3.0 * expected_s + 30.0
@@ -212,6 +217,12 @@ def run_copy(files: dict[str, str | bytes], program_name: str, machine: Machine,
             rec = _read_samples(work / "samples.txt", machine.sample_period_s, version)
             if log_to is not None:
                 shutil.copyfile(work / "run.log", log_to)
+            if not np.any(rec.position_mm != rec.position_mm[0]):
+                raise LinuxCNCError(f"the headless LinuxCNC run of {program_name} recorded "
+                                    f"no motion on the signals {', '.join(cmd_signals)}: "
+                                    "with ini_hal: user, controller.linuxcnc.log_signals."
+                                    "cmd_mm must name your configuration's signal of "
+                                    "joint.N.motor-pos-cmd")
             if not rec.gate.any():       # every program copy raises the gate
                 raise LinuxCNCError(f"the headless LinuxCNC run of {program_name} recorded "
                                     f"{len(rec)} servo periods but the gate never went on "

@@ -15,9 +15,11 @@ from __future__ import annotations
 from postproc.config import AXIS_NAMES, Machine
 
 #: The sampler's columns, in order: what the controller run records every servo period
-#: (a pin, or ``=signal`` for a pin already netted by the writer's HAL file).
-RECORD = (("x_mm", "f", "axis.x.pos-cmd"), ("y_mm", "f", "axis.y.pos-cmd"),
-          ("z_mm", "f", "axis.z.pos-cmd"),
+#: (a pin, ``=signal`` for a pin already netted by the writer's HAL file, or ``=cmd`` for
+#: the configuration's signal of the joint's position command, the logger's ``cmd_mm``).
+#: The position is the joint's ``motor-pos-cmd``, what the drive's loop is given: it is
+#: LinuxCNC's cubic interpolator's output, 2 servo periods behind ``axis.N.pos-cmd``.
+RECORD = (("x_mm", "f", "=cmd"), ("y_mm", "f", "=cmd"), ("z_mm", "f", "=cmd"),
           ("bias_x", "f", "=postproc-uc-x"), ("bias_y", "f", "=postproc-uc-y"),
           ("bias_z", "f", "=postproc-uc-z"),
           ("line", "s", "motion.program-line"), ("gate", "b", "=postproc-uc-dout"),
@@ -110,17 +112,25 @@ def record_cfg() -> str:
     return "".join(t for _, t, _ in RECORD)
 
 
-def record_hal_text(depth: int, channel: int = 0) -> str:
+#: The simulator's signals of the joints' position commands (:func:`sim_hal_text`).
+CMD_SIGNALS = tuple(f"{a.lower()}-pos-cmd" for a in AXIS_NAMES)
+
+
+def record_hal_text(depth: int, channel: int = 0,
+                    cmd_signals: tuple[str, ...] = CMD_SIGNALS) -> str:
     """The sampler recording :data:`RECORD` at the end of every servo period.
 
     ``channel`` > 0: the sampler is already loaded with this channel (HAL loads a
     module once; see :func:`postproc.linuxcnc.run.run_copy` and the writer's logger).
+    ``cmd_signals``: the configuration's signals of ``joint.N.motor-pos-cmd``.
     """
     s = f"sampler.{channel}"
     lines = ["# postproc: record the commanded trajectory and the stream every servo period"]
     if channel == 0:
         lines.append(f"loadrt sampler depth={depth} cfg={record_cfg()}")
     for i, (_, _, src) in enumerate(RECORD):
+        if src == "=cmd":
+            src = "=" + cmd_signals[i]
         lines.append(f"net {src[1:]} => {s}.pin.{i}" if src.startswith("=")
                      else f"net postproc-rec-{i} {src} => {s}.pin.{i}")
     lines += [f"addf {s} servo-thread", ""]

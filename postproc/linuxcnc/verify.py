@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from postproc.canon import Compensation
-from postproc.linuxcnc.reference import (ControllerReference, from_recording, run_files,
-                                         user_ini_of)
+from postproc.linuxcnc.reference import (ControllerReference, cmd_signals, from_recording,
+                                         run_files, user_ini_of)
 from postproc.linuxcnc.run import Recording, run_copy
 from postproc.config import Machine
 from postproc.writers.linuxcnc import options
@@ -55,7 +55,8 @@ def replay(out_dir: Path, stem: str, machine: Machine, comp: Compensation,
     opts = options(machine)
     rec = run_copy(run_files(files, stem), names[0], machine, max(4, digital_out + 1),
                    expected_s=float(cref.reference.t_s[-1]), keep=keep,
-                   user_ini=user_ini_of(opts, machine), ini_hal=opts["ini_hal"])
+                   user_ini=user_ini_of(opts, machine), ini_hal=opts["ini_hal"],
+                   cmd_signals=cmd_signals(opts))
     return measure(rec, comp, cref, scale)
 
 

@@ -624,12 +624,16 @@ def test_logged_run_lines_up_with_the_stream(tmp_path, monkeypatch):
     files = lref.run_files({n: (work / n).read_text() for n in names}, "fan")
     rec = run_copy(files, names[0], machine, 4, expected_s=20.0, log_to=tmp_path / "fan.log")
     log = read_run_log(tmp_path / "fan.log", machine.sample_period_s, 10.0)
-    # one log row per recorded servo period, from the same first period
-    n = len(rec)
-    assert n <= len(log) <= n + 300
+    # one log row per recorded servo period, from the same first period, over the program
+    # (the two halsamplers are stopped one after the other: either may end a few rows later)
+    n = min(len(rec), len(log))
+    assert n > np.flatnonzero(rec.gate)[-1] + 1
+    rec = Recording(*(getattr(rec, f)[:n] for f in ("position_mm", "bias", "line", "gate",
+                                                    "depth", "underruns")),
+                    sample_period_s=rec.sample_period_s, version=rec.version)
     np.testing.assert_allclose(log.cmd_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
-    # the loop-back simulator's feedback is the command one period late
-    np.testing.assert_allclose(log.meas_mm[1:n], rec.position_mm[:n - 1], rtol=0, atol=1e-6)
+    # the loop-back simulator's feedback: the command, copied after motion in the period
+    np.testing.assert_allclose(log.meas_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
     # u_c as applied: the bias the pid saw, and the stream row for its sample
     np.testing.assert_allclose(log.uc_V[:n], rec.bias, rtol=0, atol=1e-6)
     np.testing.assert_allclose(log.u_V[:n], rec.bias, rtol=0, atol=1e-6)   # zero pid gains
