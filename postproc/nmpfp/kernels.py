@@ -115,6 +115,42 @@ _NO_JAC = np.zeros((1, 1))
 _NO_DD = np.zeros((1, 2))
 
 
+def _tracking_impl(uc0, target, du_max, z_out):
+    """Flat loop behind :func:`tracking_increments` (numba-compiled when available)."""
+    u = uc0
+    for i in range(target.shape[0]):
+        step = (target[i] - u) / du_max
+        step = 1.0 if step > 1.0 else (-1.0 if step < -1.0 else step)
+        z_out[i] = step
+        u += step * du_max
+
+
+_tracking_fast = compiled(_tracking_impl)
+
+
+def tracking_increments(uc0_V: float, target_V: np.ndarray, du_max_V: float) -> np.ndarray:
+    """A start point for the SCP: u_c(k+1 …) following ``target_V`` at the Δū rate.
+
+    Parameters
+    ----------
+    uc0_V : float
+        u_c(k), V.
+    target_V : (n_c,) ndarray
+        u_c(k+1 … k+n_c) to follow, V.
+    du_max_V : float
+        Δū, V.
+
+    Returns
+    -------
+    (n_c,) ndarray
+        z = Δu_c/Δū in [−1, 1], as close to the target as the rate limit allows.
+    """
+    z = np.empty(target_V.shape[0])
+    _tracking_fast(float(uc0_V), np.ascontiguousarray(target_V, dtype=float),
+                   float(du_max_V), z)
+    return z
+
+
 def _inverse_candidate_impl(M, fp, R, uc0, x0, du_max, eps, z_out, ustar, replay):
     """Flat loop behind :func:`inverse_candidate` (numba-compiled when available)."""
     n_p = R.shape[0]

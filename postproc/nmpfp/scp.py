@@ -32,6 +32,7 @@ import numpy as np
 
 from postproc.config import NmpfpConfig
 from postproc.nmpfp import kernels
+from postproc.nmpfp.kernels import tracking_increments  # noqa: F401  (re-exported)
 from postproc.nmpfp.predict import Predictor
 
 
@@ -58,17 +59,6 @@ def _decrease_bound(g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     return float(np.sum(np.maximum(np.maximum(-g * lo, -g * hi), 0.0)))
 
 
-def tracking_increments(uc0_V: float, target_V: np.ndarray, du_max_V: float) -> np.ndarray:
-    """z that makes u_c(k+1 …) follow ``target_V`` as closely as |Δu_c| ≤ Δū allows."""
-    z = np.empty(target_V.shape[0])
-    u = uc0_V
-    for i in range(target_V.shape[0]):
-        step = min(max((target_V[i] - u) / du_max_V, -1.0), 1.0)
-        z[i] = step
-        u += step * du_max_V
-    return z
-
-
 def best_start(pred: Predictor, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
                Pstar_mm: np.ndarray, z_warm: np.ndarray,
                uc_target_V: np.ndarray | None,
@@ -87,6 +77,8 @@ def best_start(pred: Predictor, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
     E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z)
     J = float(E @ E)
     J_warm = J
+    if J_warm <= tol_um2:
+        return z, J      # a candidate must beat J_warm - tol_um2 < 0: none can
     for us in (None, u_star_V) if u_star_V is not None else (None,):
         z_i = np.empty(pred.n_c)
         kernels.inverse_candidate(pred.M, pred.fp, R_mm, uc0_V, pred.nominal_state(x0),
@@ -144,6 +136,10 @@ def solve_window(pred: Predictor, qp, cfg: NmpfpConfig, x0: np.ndarray, uc0_V: f
     z, J = best_start(pred, x0, uc0_V, R_mm, Pstar_mm, z_warm, uc_target_V, u_star_V,
                       cfg.tolerance_um2)
     J0 = J
+    if J <= cfg.tolerance_um2:
+        # provably unchanged: the loop and the polish run only while J > tol (most windows
+        # of a part, e.g. the shifted previous solution still meets the tolerance)
+        return WindowResult(z=z, cost_um2=J, cost0_um2=J0, iterations=0, failed=False)
     dd = np.empty((pred.n_rows, 2))
     weights = pred.input_weights(x0, R_mm) if pred.weighted else None
     E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z, G_work, dd)
