@@ -103,7 +103,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         comp = compensate(reference, machine, executor=executor, jobs=jobs,
                           progress=Progress("NMPFP", quiet))
     t_nmpfp = time.perf_counter() - t0 - t_plan
-    spread = machine_spread(comp, machine)
+    spread = machine_spread(comp, machine, executor)
     stem = program_path.stem
     report = replace(job_report(comp, machine, program_path, spread),
                      compute_time_s={"front_end_and_planner": round(t_plan, 3),

@@ -21,6 +21,7 @@ their one home.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 
 import numpy as np
@@ -84,7 +85,14 @@ def _max_um(error_um: np.ndarray) -> dict[str, float]:
     return {a: float(np.max(np.abs(error_um[:, j]))) for j, a in enumerate(AXES)}
 
 
-def machine_spread(comp: Compensation, machine: Machine) -> Spread:
+def _scenario_max_um(reference, machine: Machine, plant: Plant,
+                     u_c_V: np.ndarray | None) -> dict[str, float]:
+    """One simulation of the spread, reduced in the worker to its max |R − P| per axis."""
+    return _max_um(simulate(reference, machine, plant, u_c_V).error_um)
+
+
+def machine_spread(comp: Compensation, machine: Machine,
+                   executor: cf.Executor | None = None) -> Spread:
     """Simulate the compensation on every plant of :func:`spread_plants`.
 
     Parameters
@@ -93,6 +101,9 @@ def machine_spread(comp: Compensation, machine: Machine) -> Spread:
         The main job's result: its reference (N, 3) mm, u_c (N, 3) V and the nominal
         predicted error with u_c, (N, 3) µm.
     machine : Machine
+    executor : concurrent.futures.Executor, optional
+        Runs the simulations (two per plant: without and with u_c), e.g. the main job's;
+        None: in this process, in order. The result does not depend on it.
 
     Returns
     -------
@@ -100,10 +111,13 @@ def machine_spread(comp: Compensation, machine: Machine) -> Spread:
         Per scenario and axis the max |R − P| in µm without and with u_c, and per axis the
         nominal predicted max error.
     """
-    scenarios = []
-    for plant in spread_plants(machine):
-        none = simulate(comp.reference, machine, plant, None)
-        with_uc = simulate(comp.reference, machine, plant, comp.u_c_V)
-        scenarios.append(SpreadScenario(plant.name, _max_um(none.error_um),
-                                        _max_um(with_uc.error_um)))
-    return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=tuple(scenarios))
+    plants = spread_plants(machine)
+    runs = [(comp.reference, machine, plant, u) for plant in plants
+            for u in (None, comp.u_c_V)]
+    if executor is None:
+        maxima = [_scenario_max_um(*r) for r in runs]
+    else:
+        maxima = [f.result() for f in [executor.submit(_scenario_max_um, *r) for r in runs]]
+    scenarios = tuple(SpreadScenario(plant.name, maxima[2 * i], maxima[2 * i + 1])
+                      for i, plant in enumerate(plants))
+    return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=scenarios)

@@ -124,6 +124,16 @@ def test_a_spread_scenario_equals_a_direct_simulation(root, mill, circle_spread)
             assert spread.scenarios[k].none_um[a] == np.max(np.abs(none.error_um[:, j]))
 
 
+def test_spread_on_a_process_pool_equals_the_spread_in_process(root, mill, circle_spread):
+    """The job's executor runs the spread's simulations; the result does not depend on it."""
+    import concurrent.futures as cf
+
+    from postproc.evaluate.spread import machine_spread
+    comp, spread = circle_spread
+    with cf.ProcessPoolExecutor(max_workers=2) as ex:
+        assert machine_spread(comp, mill, ex) == spread
+
+
 def test_spread_worst_case_is_at_least_the_nominal_prediction(circle_spread):
     comp, spread = circle_spread
     for j, a in enumerate("XYZ"):
