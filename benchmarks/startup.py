@@ -2,7 +2,7 @@
 
 Wall time of a fresh interpreter running the command (subprocess, best of N, so the
 figure is the machine's, not its load's), and the modules that were imported.
-Target (issue 17): < 0.3 s for both. The reference rows are a bare `python -c pass` and
+Target (issue 17): < 0.3 s for both (``moves`` also with ``--machine``: the set-up only). The reference rows are a bare `python -c pass` and
 `import numpy` (the floor of ``moves``, whose front end holds the program in numpy arrays).
 Byte code is cached in a temporary folder (PYTHONPYCACHEPREFIX, one warm-up run), as it
 is for an installed package, even where PYTHONDONTWRITEBYTECODE is set.
@@ -59,12 +59,16 @@ def main() -> int:
     a = ap.parse_args()
     repeat = 2 if a.smoke else a.repeat
     program = str(ROOT / "samples" / "fan.nc")     # 11 lines: the time is start-up
+    machine = str(ROOT / "machines" / "mill.yaml")
     # the floor of `moves`: its front end holds the program in numpy arrays
     rows = [("python -c pass", [sys.executable, "-c", "pass"], None),
             ("python -c import numpy", [sys.executable, "-c", "import numpy"], None),
             ("postproc --help", [sys.executable, "-m", "postproc", "--help"], ["--help"]),
             ("postproc moves fan.nc", [sys.executable, "-m", "postproc", "moves", program],
-             ["moves", program])]
+             ["moves", program]),
+            ("moves fan.nc --machine", [sys.executable, "-m", "postproc", "moves", program,
+                                        "--machine", machine],
+             ["moves", program, "--machine", machine])]
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {repeat}")
     base = None
     for name, cmd, cli_args in rows:

@@ -71,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
     from postproc.interp.frontend import read_program
     from postproc.progress import warn
 
-    machine = load_machine(args.machine) if args.machine else None
+    # the set-up only: the loop check (which builds the drive model, numba and scipy, ~1 s
+    # of start-up) runs in the commands that step the drive
+    machine = load_machine(args.machine, check_loops=False) if args.machine else None
     program = read_program(args.program, machine, block_delete=args.block_delete)
     # build the whole text first: an error never leaves half an output behind
     text = "".join(json.dumps(rec, separators=(", ", ": ")) + "\n"

@@ -392,7 +392,7 @@ def _gcode(s: Section) -> GCodeConfig:
 
 
 # --------------------------------------------------------------------------- loading
-def parse_machine(data: Any, file: str = "<machine>") -> Machine:
+def parse_machine(data: Any, file: str = "<machine>", *, check_loops: bool = True) -> Machine:
     """Validate a machine description already read from YAML.
 
     Parameters
@@ -401,6 +401,10 @@ def parse_machine(data: Any, file: str = "<machine>") -> Machine:
         The parsed YAML document.
     file : str
         Name used in error messages.
+    check_loops : bool
+        Run the closed-loop stability check (:mod:`postproc.config.stability`, it builds the
+        drive model: numba and scipy). Only a command that never steps the drive may skip
+        it (``postproc moves`` reads the set-up only).
 
     Returns
     -------
@@ -420,26 +424,30 @@ def parse_machine(data: Any, file: str = "<machine>") -> Machine:
     for axis_name in AXIS_NAMES:
         axes.append(_axis(axis_name, axes_s.section(axis_name)))
     axes_s.finish()
-    check_machine_loops(tuple(axes), ts, file)
+    if check_loops:
+        check_machine_loops(tuple(axes), ts, file)
     nmpfp = _nmpfp(top.section("nmpfp"))
     setup = _setup(top.section("setup", {}))
     controller = _controller_output(top.section("controller", {}))
     gcode = _gcode(top.section("gcode", {}))
     plant = parse_plant(top.raw("plant"), file) if top.has("plant") else NOMINAL
-    check_plant_loops(plant, tuple(axes), ts, file)
+    if check_loops:
+        check_plant_loops(plant, tuple(axes), ts, file)
     top.finish()
     return Machine(name=name, source=file, sample_period_s=ts, axes=tuple(axes), motion=motion,
                    nmpfp=nmpfp, setup=setup, controller=controller, gcode=gcode, plant=plant,
                    raw=data)
 
 
-def load_machine(path: str | Path) -> Machine:
+def load_machine(path: str | Path, *, check_loops: bool = True) -> Machine:
     """Read and validate a machine file.
 
     Parameters
     ----------
     path : str or Path
         The YAML file.
+    check_loops : bool
+        See :func:`parse_machine`.
 
     Returns
     -------
@@ -451,7 +459,7 @@ def load_machine(path: str | Path) -> Machine:
         If the file is missing, is not YAML, or fails validation.
     """
     path = Path(path)
-    return parse_machine(read_yaml(path, "machine file"), str(path))
+    return parse_machine(read_yaml(path, "machine file"), str(path), check_loops=check_loops)
 
 
 def scaled_machine(machine: Machine, factors: dict[str, float], name: str) -> Machine:

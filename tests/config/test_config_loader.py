@@ -180,9 +180,14 @@ def test_unstable_controller_in_range_is_refused_naming_the_axis(tmp_path, raw, 
     raw["axes"]["Y"]["controller"]["Kp_rad_per_mm_s"] = 1e4      # inside its range
     m = tmp_path / "m.yaml"
     m.write_text(yaml.safe_dump(raw))
-    err = refused(capsys, moves(m, part))
+    # the main job steps the drive: refused at load, nothing written
+    err = refused(capsys, [part, "--machine", m, "-o", tmp_path / "out"])
+    assert not (tmp_path / "out").exists()
     assert f"{m}: axes.Y.controller: the closed loop of axis Y" in err
     assert "unstable: spectral radius 1.4" in err and "'Kp_rad_per_mm_s': 10000.0" in err
+    # `moves` reads the set-up only and skips the check (start-up: it builds the drive model)
+    assert main(["moves", str(part), "--machine", str(m)]) == 0
+    assert '"type"' in capsys.readouterr().out
     raw["axes"]["Y"]["controller"]["Kp_rad_per_mm_s"] = 102.2
     raw["axes"]["X"]["controller"]["Tv_s"] = 1e-4
     with pytest.raises(MachineFileError, match=r"axes.X.controller: .* spectral radius 1\.000"):

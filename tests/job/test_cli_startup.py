@@ -32,6 +32,8 @@ def _imported_after(args: list[str]) -> set[str]:
 
 
 @pytest.mark.parametrize("args", [["--help"], ["moves", str(ROOT / "samples" / "fan.nc")],
+                                  ["moves", str(ROOT / "samples" / "fan.nc"), "--machine",
+                                   str(ROOT / "machines" / "mill.yaml")],
                                   ["moves", "--help"], ["run", "--help"], ["batch", "--help"]])
 def test_light_commands_import_no_heavy_package(args):
     imported = _imported_after(args)
