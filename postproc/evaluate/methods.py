@@ -99,11 +99,13 @@ def _lfc(reference: Reference, machine: Machine) -> MethodPlan:
                        "sigma0_V_per_rad": {a: c.sigma0_V_per_rad for a, c in zip(AXES, comps)}})
 
 
-def _nmpfp_with(solver: str) -> Planner:
+def _nmpfp_with(solver: str | None) -> Planner:
+    """``solver`` None: the main job's default back end."""
     def method(reference: Reference, machine: Machine) -> MethodPlan:
         # Lazy: the optimiser (and cvxpy) load only when an NMPFP method is asked for.
         from postproc.nmpfp.compensate import compensate
-        comp = compensate(reference, machine, solver=solver)
+        comp = (compensate(reference, machine) if solver is None
+                else compensate(reference, machine, solver=solver))
         return MethodPlan(np.asarray(comp.u_c_V, dtype=float), stats=dict(comp.stats))
     return method
 
@@ -114,7 +116,7 @@ METHODS: dict[str, Method] = {
     "coulomb": Method("P-PI + Coulomb", _coulomb),
     "tefc": Method("P-PI + TEFC", _tefc),
     "lfc": Method("P-PI + LFC", _lfc),
-    "nmpfp": Method("P-PI + NMPFP", _nmpfp_with("clarabel")),
+    "nmpfp": Method("P-PI + NMPFP", _nmpfp_with(None)),
     # the paper's NLP: minutes per second of motion
     "nmpfp-nlp": Method("P-PI + NMPFP (NLP)", _nmpfp_with("trust-constr")),
 }

@@ -49,7 +49,7 @@ from postproc.drive import step
 from postproc.drive.friction import sticking, stribeck_scalar
 from postproc.drive.model import AxisModel, initial_state, machine_models, simulate_axis
 from postproc.nmpfp.predict import Predictor
-from postproc.nmpfp.qp import SOLVERS, make_qp
+from postproc.nmpfp.qp import DEFAULT_SOLVER, SOLVERS, make_qp
 
 #: ``solver`` values: the SCP back ends, and the paper-faithful NLP reference.
 NLP_SOLVER = "trust-constr"
@@ -293,7 +293,7 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
 
 
 def compensate(reference: Reference, machine: Machine, *,
-               executor: cf.Executor | None = None, jobs: int = 1, solver: str = "clarabel",
+               executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
                x0: np.ndarray | None = None) -> Compensation:
     """NMPFP friction pre-compensation of a whole reference, eqs. (11)-(18).
@@ -310,8 +310,10 @@ def compensate(reference: Reference, machine: Machine, *,
     jobs : int
         Worker count for the default executor.
     solver : str
-        "clarabel" (SCP, cvxpy + Clarabel), "daqp" / "piqp" (SCP, dense QP, faster)
-        or "trust-constr" (the paper-faithful NLP reference, slow).
+        "daqp" (the default, :data:`~postproc.nmpfp.qp.DEFAULT_SOLVER`) / "piqp" (SCP, the
+        subproblem in dense form), "clarabel" (SCP, the subproblem as written in cvxpy,
+        solved by Clarabel: the reference) or "trust-constr" (the paper-faithful NLP
+        reference, slow).
     progress : callable(done, total), optional
         Called as tasks complete.
     x0 : (3, m, 4) ndarray, optional

@@ -36,6 +36,10 @@ from postproc.drive.step import step_coefficients, tangent_advance, tangent_cont
 from postproc.nmpfp.predict import jacobian_sparsity
 
 SOLVERS = ("clarabel", "clarabel-condensed", "daqp", "piqp")
+#: The back end the main job uses: DAQP's exact active-set solution of the dense form, the
+#: fastest on the bang-bang steps of this problem; "clarabel" (the subproblem as written in
+#: cvxpy) is the reference it is tested against.
+DEFAULT_SOLVER = "daqp"
 
 
 class CvxpySparseQP:
