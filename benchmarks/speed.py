@@ -1,44 +1,55 @@
 """Speed of the main job with the default settings: wall time over motion time.
 
-For each sample part, the main job's stages as `postproc PART --machine machines/mill.yaml`
-runs them (front end + planner, NMPFP on all three axes, report, writers), in this
-process, with the default solver and ``--jobs`` local workers; printed as wall time /
-motion time (issue 17's target: <= 0.1, i.e. 10x faster than the motion) and the p99
-window latency (target <= 5 ms). Then, on the first part, the ratios of the ideas of
-issue 17 that do not change the default: the dense solvers against the default
-(same reference, jobs 1), and jobs 2 against jobs 1.
+For each sample part, the whole main job as `postproc PART --machine machines/mill.yaml`
+runs it (:func:`postproc.commands.run.run_job`: front end + planner, NMPFP on all three
+axes, the spread's 12 simulations, report with figure, writers) with ``--jobs`` local
+workers, printed as wall time / motion time (issue 17's target: <= 0.1, i.e. 10x faster
+than the motion), CPU time / motion time (this process and its workers: what the figure
+would be on an idle machine with one core), and the p99 window latency, wall and CPU
+(target <= 5 ms). The machine is shared: the load average is printed with every part.
+Then, measured in this same run:
+
+* jobs 2 over jobs 1 on the whole main job of the first part (target >= 1.8x), and
+  whether the outputs are byte-identical;
+* the NMPFP back ends on the first part (compensation only, jobs 1): clarabel (the
+  cvxpy reference) over the default, piqp over the default, and the change of the max
+  predicted error.
 
     PYTHONPATH=. python benchmarks/speed.py [--parts fan,circle3d] [--jobs N] [--smoke]
 
-``--smoke``: one short part (the first 1.5 s of fan.nc's reference, one axis ratio set).
+``--smoke``: fan only, and the back ends on its first 1.5 s.
 """
 
 from __future__ import annotations
 
 import argparse
 import inspect
+import json
 import os
+import resource
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
+# The subproblems are 100 x 100: BLAS threads only contend (postproc.nmpfp.compensate).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from postproc.canon import Reference  # noqa: E402
+from postproc.commands.run import run_job  # noqa: E402
 from postproc.config import load_machine  # noqa: E402
-from postproc.evaluate.files import report_producer  # noqa: E402
-from postproc.evaluate.report import job_report  # noqa: E402
 from postproc.job import program_reference  # noqa: E402
 from postproc.nmpfp.compensate import compensate  # noqa: E402
-from postproc.outputs import write_outputs  # noqa: E402
 from postproc.parallel import default_jobs, open_executor  # noqa: E402
 
-PARTS = ("fan", "pocket", "circle3d", "butterfly")
+PARTS = ("fan", "pocket", "circle3d", "butterfly", "drill_pocket")
+MACHINE = ROOT / "machines" / "mill.yaml"
 
 
 def prefix(ref: Reference, seconds: float) -> Reference:
@@ -47,66 +58,86 @@ def prefix(ref: Reference, seconds: float) -> Reference:
                      sample_period_s=ref.sample_period_s, source=ref.source)
 
 
-def p99_ms(comp) -> float:
-    return max(v["latency_p99_ms"] for v in comp.stats["axes"].values())
+def cpu_s() -> float:
+    """CPU time of this process and of its finished children (the pool's workers), s."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def main_job(path: Path, machine, jobs: int, out: Path, seconds: float | None = None):
-    """(wall s, motion s, p99 ms) of the main job's stages on one part."""
-    t0 = time.perf_counter()
-    ref = program_reference(path, machine)
-    if seconds is not None:
-        ref = prefix(ref, seconds)
+def load() -> str:
+    return f"load {os.getloadavg()[0]:.1f}"
+
+
+def main_job(path: Path, jobs: int, out: Path) -> dict:
+    """Wall and CPU time of the whole main job on one part, and what its report says."""
+    t0, c0 = time.perf_counter(), cpu_s()
     with open_executor(jobs) as ex:
-        comp = compensate(ref, machine, executor=ex, jobs=jobs)
-    report = replace(job_report(comp, machine, path), compute_time_s={})
-    write_outputs(comp, machine, machine.controller.writers, out, path.stem, path,
-                  extra=[report_producer(report, f"{path.stem}.report", None)],
-                  inputs=[])
-    return time.perf_counter() - t0, float(ref.t_s[-1]), p99_ms(comp)
+        run_job(path, MACHINE, None, out, executor=ex, jobs=jobs, quiet=True)
+    wall, cpu = time.perf_counter() - t0, cpu_s() - c0
+    rep = json.loads((out / f"{path.stem}.report.json").read_text())
+    axes = rep["solver"]["axes"].values()
+    return {"wall": wall, "cpu": cpu, "motion": rep["duration_s"],
+            "p99": max(a["latency_p99_ms"] for a in axes),
+            "p99_cpu": max(a["cpu_latency_p99_ms"] for a in axes),
+            "stages": rep["compute_time_s"]}
+
+
+def same_outputs(a: Path, b: Path) -> bool:
+    """The two runs wrote the same tables (the report's timings aside)."""
+    names = sorted(p.name for p in a.iterdir() if not p.name.endswith((".json", ".md", ".png")))
+    return bool(names) and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
 
 
 def timed(ref, machine, **kw):
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     comp = compensate(ref, machine, **kw)
-    return time.perf_counter() - t0, comp
+    return time.perf_counter() - t0, time.process_time() - c0, comp
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default=",".join(PARTS), help="comma-separated sample names")
     ap.add_argument("--jobs", type=int, default=default_jobs())
-    ap.add_argument("--smoke", action="store_true", help="one short part")
+    ap.add_argument("--smoke", action="store_true", help="fan only, short solver comparison")
     a = ap.parse_args()
-    machine = load_machine(ROOT / "machines" / "mill.yaml")
+    machine = load_machine(MACHINE)
     parts = ["fan"] if a.smoke else [p.strip() for p in a.parts.split(",") if p.strip()]
-    seconds = 1.5 if a.smoke else None
     default = inspect.signature(compensate).parameters["solver"].default
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; jobs {a.jobs}; "
-          f"solver {default} (the default)")
+    print(f"{load()} on {os.cpu_count()} cores; jobs {a.jobs}; solver {default} (the default)")
+    ok = True
     with tempfile.TemporaryDirectory() as tmp:
         for name in parts:
-            wall, motion, p99 = main_job(ROOT / "samples" / f"{name}.nc", machine, a.jobs,
-                                         Path(tmp), seconds)
-            print(f"{name:10s} motion {motion:7.2f} s  wall {wall:7.2f} s  wall/motion "
-                  f"{wall / motion:5.2f} (target <= 0.10)  p99 window {p99:6.2f} ms "
-                  f"(target <= 5)")
-    ref = program_reference(ROOT / "samples" / f"{parts[0]}.nc", machine)
-    if seconds is not None:
-        ref = prefix(ref, seconds)
-    base, comp0 = timed(ref, machine)
-    print(f"\nideas on {parts[0]} ({ref.t_s[-1]:.2f} s of motion), jobs 1, compensation only:")
-    print(f"  solver={default:9s}{base:7.2f} s  p99 {p99_ms(comp0):6.2f} ms")
-    for solver in ("piqp", "daqp"):
-        t, comp = timed(ref, machine, solver=solver)
-        diff = np.abs(comp.error_comp_um).max() - np.abs(comp0.error_comp_um).max()
-        print(f"  solver={solver:5s}    {t:7.2f} s  p99 {p99_ms(comp):6.2f} ms  default/this "
-              f"{base / t:5.2f}x  max |error| change {diff:+.3f} um")
-    t2, comp2 = timed(ref, machine, jobs=2)
-    same = np.array_equal(comp2.u_c_V, comp0.u_c_V)
-    print(f"  jobs 2            {t2:7.2f} s  jobs1/jobs2 {base / t2:5.2f}x  "
-          f"u_c identical to jobs 1: {same}")
-    return 0 if same else 1
+            r = main_job(ROOT / "samples" / f"{name}.nc", a.jobs, Path(tmp) / name)
+            print(f"{name:12s} motion {r['motion']:7.2f} s  wall {r['wall']:7.2f} s  wall/motion "
+                  f"{r['wall'] / r['motion']:5.3f}  CPU/motion {r['cpu'] / r['motion']:5.3f} "
+                  f"(target <= 0.10)  p99 window {r['p99']:6.2f} ms wall, {r['p99_cpu']:5.2f} "
+                  f"ms CPU (target <= 5)  [{load()}; stages s: {r['stages']}]", flush=True)
+        first = ROOT / "samples" / f"{parts[0]}.nc"
+        r1 = main_job(first, 1, Path(tmp) / "jobs1")
+        r2 = main_job(first, 2, Path(tmp) / "jobs2")
+        same = same_outputs(Path(tmp) / "jobs1", Path(tmp) / "jobs2")
+        ok &= same
+        print(f"\nmain job on {parts[0]}: jobs 1 {r1['wall']:6.2f} s, jobs 2 {r2['wall']:6.2f} s "
+              f"wall; jobs2/jobs1 speed-up {r1['wall'] / r2['wall']:4.2f}x (target >= 1.8); "
+              f"CPU {r1['cpu']:5.2f} / {r2['cpu']:5.2f} s; outputs identical: {same} [{load()}]")
+    ref = program_reference(first, machine)
+    if a.smoke:
+        ref = prefix(ref, 1.5)
+    base, base_cpu, comp0 = timed(ref, machine)
+    e0 = np.abs(comp0.error_comp_um).max(axis=0)
+    print(f"\nNMPFP back ends on {parts[0]} ({ref.t_s[-1]:.2f} s of motion), jobs 1, "
+          f"compensation only:")
+    print(f"  {default:9s} (default) {base:7.2f} s wall {base_cpu:6.2f} s CPU")
+    for solver in ("clarabel", "piqp"):
+        if solver == default:
+            continue
+        t, c, comp = timed(ref, machine, solver=solver)
+        diff = np.abs(comp.error_comp_um).max(axis=0) - e0
+        print(f"  {solver:9s}           {t:7.2f} s wall {c:6.2f} s CPU; this/default "
+              f"{t / base:5.2f}x wall, {c / base_cpu:5.2f}x CPU; max |error| this - default "
+              f"X/Y/Z {diff[0]:+.3f} / {diff[1]:+.3f} / {diff[2]:+.3f} um [{load()}]")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
