@@ -77,7 +77,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     from postproc.evaluate.files import report_producer
     from postproc.evaluate.format import format_report
     from postproc.evaluate.report import job_report
-    from postproc.evaluate.spread import machine_spread
+    from postproc.evaluate.spread import machine_spread, spread_baseline
     from postproc.job import program_reference
     from postproc.nmpfp.compensate import compensate
     from postproc.outputs import check_writers, write_outputs
@@ -99,11 +99,22 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         from postproc.linuxcnc.reference import job_compensation
         comp = job_compensation(program_path, machine, reference, jobs=jobs,
                                 executor=executor, quiet=quiet)
+        baseline = None
     else:
-        comp = compensate(reference, machine, executor=executor, jobs=jobs,
-                          progress=Progress("NMPFP", quiet))
+        show = Progress("NMPFP", quiet)
+        baseline = None
+
+        def progress(done: int, total: int) -> None:
+            # once NMPFP's chunks are all queued (the first one is back), queue the spread's
+            # runs without u_c behind them: they fill the workers the last chunks leave idle
+            nonlocal baseline
+            show(done, total)
+            if baseline is None and executor is not None:
+                baseline = spread_baseline(reference, machine, executor)
+
+        comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress)
     t_nmpfp = time.perf_counter() - t0 - t_plan
-    spread = machine_spread(comp, machine, executor)
+    spread = machine_spread(comp, machine, executor, baseline)
     stem = program_path.stem
     report = replace(job_report(comp, machine, program_path, spread),
                      compute_time_s={"front_end_and_planner": round(t_plan, 3),

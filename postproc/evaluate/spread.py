@@ -91,8 +91,25 @@ def _scenario_max_um(reference, machine: Machine, plant: Plant,
     return _max_um(simulate(reference, machine, plant, u_c_V).error_um)
 
 
+def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = None) -> list:
+    """Start the spread's runs without compensation, one per plant of :func:`spread_plants`.
+
+    They need no u_c, so the main job submits them before NMPFP: they keep busy the workers
+    that NMPFP's last chunks leave idle. Pass the result to :func:`machine_spread`.
+
+    Returns
+    -------
+    list
+        Per plant, a future of (or, without ``executor``, the) max |R − P| per axis, µm.
+    """
+    runs = [(reference, machine, plant, None) for plant in spread_plants(machine)]
+    if executor is None:
+        return [_scenario_max_um(*r) for r in runs]
+    return [executor.submit(_scenario_max_um, *r) for r in runs]
+
+
 def machine_spread(comp: Compensation, machine: Machine,
-                   executor: cf.Executor | None = None) -> Spread:
+                   executor: cf.Executor | None = None, baseline: list | None = None) -> Spread:
     """Simulate the compensation on every plant of :func:`spread_plants`.
 
     Parameters
@@ -102,8 +119,10 @@ def machine_spread(comp: Compensation, machine: Machine,
         predicted error with u_c, (N, 3) µm.
     machine : Machine
     executor : concurrent.futures.Executor, optional
-        Runs the simulations (two per plant: without and with u_c), e.g. the main job's;
-        None: in this process, in order. The result does not depend on it.
+        Runs the simulations, e.g. the main job's; None: in this process, in order. The
+        result does not depend on it.
+    baseline : list, optional
+        :func:`spread_baseline` of ``comp.reference``, started earlier; computed here if None.
 
     Returns
     -------
@@ -112,12 +131,14 @@ def machine_spread(comp: Compensation, machine: Machine,
         nominal predicted max error.
     """
     plants = spread_plants(machine)
-    runs = [(comp.reference, machine, plant, u) for plant in plants
-            for u in (None, comp.u_c_V)]
+    if baseline is None:
+        baseline = spread_baseline(comp.reference, machine, executor)
+    runs = [(comp.reference, machine, plant, comp.u_c_V) for plant in plants]
     if executor is None:
-        maxima = [_scenario_max_um(*r) for r in runs]
+        with_uc = [_scenario_max_um(*r) for r in runs]
     else:
-        maxima = [f.result() for f in [executor.submit(_scenario_max_um, *r) for r in runs]]
-    scenarios = tuple(SpreadScenario(plant.name, maxima[2 * i], maxima[2 * i + 1])
-                      for i, plant in enumerate(plants))
+        with_uc = [f.result() for f in [executor.submit(_scenario_max_um, *r) for r in runs]]
+    none = [b.result() if isinstance(b, cf.Future) else b for b in baseline]
+    scenarios = tuple(SpreadScenario(plant.name, n, u)
+                      for plant, n, u in zip(plants, none, with_uc))
     return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=scenarios)
