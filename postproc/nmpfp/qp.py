@@ -216,6 +216,13 @@ def _coo(G: np.ndarray, rows: np.ndarray, cols: np.ndarray):
 class DaqpQP:
     """The subproblem in dense form, solved by DAQP (active set, bounds only).
 
+    Active-set warm start: each solve starts from the bounds active at the previous solve's
+    optimum (the next SCP iteration's, or after :meth:`shift`, the next window's), which
+    DAQP then corrects one bound per iteration; cold, a bang-bang step costs hundreds of
+    iterations. The guess only decides where the search starts: the subproblem is strictly
+    convex, so the optimum is the same (to rounding). :meth:`reset` forgets it, so that a
+    chunk never depends on what the thread solved before.
+
     Parameters
     ----------
     n_p, n_c : int
@@ -223,6 +230,9 @@ class DaqpQP:
     prox_weight : float
         λ; must be > 0 so that H is positive definite.
     """
+
+    #: DAQP's constraint flags: active, and active at the lower bound.
+    _ACTIVE, _LOWER = 1, 2
 
     def __init__(self, n_p: int, n_c: int, prox_weight: float):
         import daqp
@@ -235,6 +245,18 @@ class DaqpQP:
         self._A = np.zeros((0, n_c))
         self._sense = np.zeros(n_c, dtype=np.int32)
 
+    def reset(self) -> None:
+        """Forget the warm start (a new chunk begins)."""
+        self._sense[:] = 0
+
+    def shift(self, n: int) -> None:
+        """Move the warm start on by ``n`` increments (the next window); new ones free."""
+        if 0 < n < self.n_c:
+            self._sense[:-n] = self._sense[n:].copy()
+            self._sense[-n:] = 0
+        elif n >= self.n_c:
+            self._sense[:] = 0
+
     def solve(self, E: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               dd: np.ndarray | None = None,
               weights: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
@@ -242,10 +264,19 @@ class DaqpQP:
         H = 2.0 * (G.T @ G)
         H[np.diag_indices_from(H)] += 2.0 * self.lam
         f = 2.0 * (G.T @ E)
-        x, _, exitflag, _ = self._daqp.solve(H, f, self._A, np.ascontiguousarray(hi),
-                                            np.ascontiguousarray(lo), self._sense)
+        hi_c, lo_c = np.ascontiguousarray(hi), np.ascontiguousarray(lo)
+        x, _, exitflag, info = self._daqp.solve(H, f, self._A, hi_c, lo_c, self._sense.copy())
+        if exitflag < 1 and self._sense.any():
+            # a guess DAQP could not repair: from scratch, as without a warm start
+            x, _, exitflag, info = self._daqp.solve(H, f, self._A, hi_c, lo_c,
+                                                    np.zeros_like(self._sense))
         if exitflag < 1 or not np.all(np.isfinite(x)):
+            self._sense[:] = 0
             return np.zeros_like(lo), False
+        lam = np.asarray(info["lam"])
+        self._sense[:] = 0
+        self._sense[lam > 0] = self._ACTIVE
+        self._sense[lam < 0] = self._ACTIVE | self._LOWER
         return np.clip(np.asarray(x, dtype=float), lo, hi), True
 
 
