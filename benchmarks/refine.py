@@ -66,7 +66,8 @@ def main(argv=None) -> int:
     ap.add_argument("--plants", default=",".join(PLANTS))
     ap.add_argument("--gain", type=float, default=DEFAULT_GAIN)
     ap.add_argument("--solver", default="piqp",
-                    help="NMPFP back end (piqp: the fast one; the main job's default is clarabel)")
+                    help="NMPFP back end (default piqp, the figures in the README; the main job's is "
+                         "postproc.nmpfp.qp.DEFAULT_SOLVER)")
     ap.add_argument("--seed", type=int, default=19)
     ap.add_argument("--smoke", action="store_true",
                     help="a 2.7 s part (SMOKE_PART) on lugre_strict, for CI")

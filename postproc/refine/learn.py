@@ -185,7 +185,7 @@ def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
 
 def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
            table_uc_V: np.ndarray | None = None, *, gain: float = DEFAULT_GAIN,
-           cutoff_Hz: Sequence[float] | None = None, solver: str = "clarabel",
+           cutoff_Hz: Sequence[float] | None = None, solver: str | None = None,
            executor=None, jobs: int = 1,
            progress: Callable[[int, int], None] | None = None) -> Refinement:
     """New tables from aligned runs of one table.
@@ -204,7 +204,9 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
         γ in (0, 1].
     cutoff_Hz : sequence of 3 floats, optional
         The learning filter's cut-off per axis; default :func:`learning_cutoff_Hz`.
-    solver, executor, jobs, progress
+    solver : str, optional
+        The SCP back end; None: the main job's (:data:`postproc.nmpfp.qp.DEFAULT_SOLVER`).
+    executor, jobs, progress
         As :func:`postproc.nmpfp.compensate.compensate`.
 
     Returns
@@ -212,6 +214,9 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     Refinement
     """
     from postproc.nmpfp.compensate import compensate
+    from postproc.nmpfp.qp import DEFAULT_SOLVER
+
+    solver = DEFAULT_SOLVER if solver is None else solver
 
     if not 0.0 < gain <= 1.0:
         raise InputError(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
