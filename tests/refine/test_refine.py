@@ -204,3 +204,21 @@ def test_cli_bad_logs_exit_2_and_write_nothing(tmp_path, root, mill, job, capsys
     assert main(["refine", str(prog), "--machine", machine, "--log",
                  str(tmp_path / "run1.csv"), "--gain", "0", "--jobs", "1"]) == 2
     assert "--gain" in capsys.readouterr().err
+
+
+def test_several_logs_are_averaged(mill, job):
+    """Two runs of one table (other seeds, shifts, lead-ins): the measured error is their
+    mean, each aligned on its own."""
+    _, ref, table = job
+    runs = [run_table(ref, mill, STRICT, table, shift_s=s, seed=k, lead=lead)
+            for s, k, lead in ((-0.001, 21, 60), (0.0015, 22, 140))]
+    aligned = [align_run(r.log, ref, table) for r in runs]
+    assert [a.start for a in aligned] == [60, 140]
+    res = refine(ref, mill, aligned, table, solver="piqp")
+    R = ref.position_mm
+    mean_meas = (aligned[0].meas_mm + aligned[1].meas_mm) / 2
+    moving = np.ptp(R, axis=0) > 0
+    np.testing.assert_allclose(res.measured_um[:, moving], ((R - mean_meas) * 1e3)[:, moving],
+                               atol=1e-9)
+    assert res.table_shift_s.shape == (2, 3)
+    np.testing.assert_allclose(res.table_shift_s[:, 0], [-0.001, 0.0015], atol=1.5e-4)
