@@ -14,12 +14,13 @@ through the tangent-linear model (so the update is a norm-optimal ILC step whose
 regulariser is the SCP's proximal weight), with the cost's target moved
 (:func:`postproc.nmpfp.compensate.compensate`, ``target_offset_mm``)::
 
-    o = (1 − γ)·(P* − P_m(u_j)) + γ·d̄        min ‖1e3·(P_m(u) − P* + o)‖²
+    o = P* − γ·R − (1 − γ)·P_m(u_j) + γ·d̄        min ‖1e3·(P_m(u) − P* + o)‖²
 
-With γ = 1 the model plus the learned error is steered onto the ideal motion P*. With a
-learning gain γ < 1 the target is the model's own last prediction moved by γ of the
-measured shortfall, P_m(u) = P_m(u_j) + γ·(P* − P_j): the update is damped, but its fixed
-point is still P_j = P* (a gain on d̄ alone, o = γ·d̄, would converge to a biased table).
+i.e. the model is steered to P_m(u) = P_m(u_j) + γ·(R − P_j): the model's own last
+prediction moved by γ of the measured shortfall. Its fixed point is P_j = R for any
+γ in (0, 1] (a gain on d̄ alone, o = P* − R + γ·d̄, would converge to a biased table).
+The target is the commanded path R, not eq. (14)'s ideal motion P*: a run's error is
+R − P, and the friction-free lag R − P* alone can exceed what a 90 % reduction leaves.
 
 **Where the model is blind.** While eq. (7) sticks, u_c moves nothing in the model
 (its sensitivity is zero), but a real drive creeps under it (pre-sliding: a u_c ramped
