@@ -5,8 +5,9 @@
                            its u_c against the table it claims
       --learn.refine-->    measured model error d = P_meas − P_model(u_c applied),
                            zero-phase low-pass, learning gain γ
-                           -> NMPFP again with the cost's target moved by it
-                           (compensate(target_offset_mm=...)): new tables
+                           -> NMPFP again with the cost's target moved onto R
+                           (compensate(target_offset_mm=...)), then one linear
+                           step through the friction-free loop: new tables
       --guard-->           per axis, the old table where the next run is not predicted better
 
 :mod:`postproc.refine.virtual` runs a table on the virtual CNC and logs it in the same
