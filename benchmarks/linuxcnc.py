@@ -15,6 +15,16 @@ couple of minutes per reference.
 ``--smoke`` never starts LinuxCNC (HAL is shared; only the LinuxCNC tests may): it stands
 postproc's own plan of a short part in for the recording (one segment, the gate on over the
 whole motion) and runs the rest of the path on it, on the nominal plant.
+
+``--refine PART`` is the end-to-end of ``postproc refine`` on LinuxCNC (needs LinuxCNC):
+the main job with ``controller.linuxcnc.log: true`` (writers npz, linuxcnc), a headless
+LinuxCNC run of ``<stem>.linuxcnc.ngc`` + ``<stem>.hal`` whose logger is captured with
+``halsampler -c 0 -t`` as a shop would, the virtual CNC in place of the drive
+(:mod:`postproc.linuxcnc.standin`: the logged commanded trajectory and logged u_c played on
+the plant, ``--refine-plant``, whose measured position and DAC output fill the log's meas and
+u columns), ``postproc refine PART.nc --log``, and the refined files run again the same way,
+``--iterations`` times. Prints the plant's true max error per axis for no compensation, the
+main job's tables and each refined run, all on LinuxCNC's logged trajectories.
 """
 
 from __future__ import annotations
@@ -79,13 +89,81 @@ def ideal_lag(reference, machine):
             for j, m in enumerate(machine_models(machine))]
 
 
+def refine_end_to_end(part: str, plant_name: str, iterations: int, jobs: int) -> None:
+    """``--refine``: run, log, refine, run again on a headless LinuxCNC (module docstring)."""
+    import shutil
+    import subprocess
+    import sys
+
+    from postproc.identify.log import read_run_log, write_log
+    from postproc.linuxcnc.reference import run_files
+    from postproc.linuxcnc.run import run_copy
+    from postproc.linuxcnc.standin import drive_stand_in
+
+    work = Path(tempfile.mkdtemp(prefix=f"postproc-refine-{part}-"))
+    shutil.copy(ROOT / "samples" / f"{part}.nc", work)
+    text = (ROOT / "machines" / "mill.yaml").read_text().replace(
+        "\ncontroller:\n  writers: [csv, npz]",
+        "\ncontroller:\n  writers: [npz, linuxcnc]\n  linuxcnc: {log: true}")
+    mfile = work / "mill_log.yaml"
+    mfile.write_text(text)
+    machine = load_machine(mfile)
+    plant = load_plant(ROOT / "machines" / "plants" / f"{plant_name}.yaml")
+    cli = [sys.executable, "-m", "postproc"]
+    common = ["--machine", str(mfile), "--jobs", str(jobs), "--quiet", "--no-plot"]
+    t0 = time.perf_counter()
+    subprocess.run(cli + [str(work / f"{part}.nc")] + common, check=True)
+    print(f"<!-- {part}: main job {time.perf_counter() - t0:.0f} s; files in {work} -->")
+    print("| run | plant | axis | max error µm | rows logged |")
+    print("|---|---|---|---|---|")
+    names = [f"{part}.linuxcnc.ngc", f"{part}.hal", f"{part}.rearm.hal", f"{part}.stream",
+             "M150"]
+    for it in range(iterations + 1):
+        files = run_files({n: (work / n).read_text(errors="surrogateescape") for n in names},
+                          part)
+        hal_log = work / f"run{it}.hal.log"
+        rec = run_copy(files, names[0], machine, 4, expected_s=60.0, log_to=hal_log)
+        logged = read_run_log(hal_log, machine.sample_period_s, 10.0)
+        run_log, resp = drive_stand_in(logged, machine, plant)
+        write_log(work / f"run{it}.log", run_log)
+        g = np.flatnonzero(rec.gate)
+        rows = slice(g[0], min(g[-1] + 1, len(logged)))      # the program's motion
+        runs = [("none" if it == 0 else None, None), (f"run {it}", resp)]
+        for name, r in runs:
+            if name is None:
+                continue
+            if r is None:
+                r = drive_stand_in(type(logged)(
+                    t_s=logged.t_s, cmd_mm=logged.cmd_mm, meas_mm=logged.meas_mm,
+                    u_V=logged.u_V, present=logged.present,
+                    sample_period_s=logged.sample_period_s, source=logged.source,
+                    uc_V=np.zeros_like(logged.uc_V)), machine, plant)[1]
+            e = np.abs(r.error_um[rows]).max(axis=0)
+            for j, a in enumerate(AXES):
+                if np.ptp(logged.cmd_mm[rows, j]) > 0:
+                    print(f"| {name} | {plant_name} | {a} | {e[j]:.1f} | {len(logged)} |",
+                          flush=True)
+        if it < iterations:
+            t0 = time.perf_counter()
+            subprocess.run(cli + ["refine", str(work / f"{part}.nc"), "--log",
+                                  str(work / f"run{it}.log"), "--table",
+                                  str(work / f"{part}.npz")] + common, check=True)
+            print(f"<!-- refine {it + 1}: {time.perf_counter() - t0:.0f} s -->", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default="fan,circle3d,pocket,butterfly")
     ap.add_argument("--plants", default="nominal,lugre_strict")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--smoke", action="store_true", help="no LinuxCNC, one short part")
+    ap.add_argument("--refine", metavar="PART", help="the refine end-to-end on PART")
+    ap.add_argument("--refine-plant", default="lugre_strict")
+    ap.add_argument("--iterations", type=int, default=1)
     args = ap.parse_args()
+    if args.refine:
+        refine_end_to_end(args.refine, args.refine_plant, args.iterations, args.jobs)
+        return
     if args.smoke:
         args.parts, args.plants = "smoke", "nominal"
     machine = load_machine(ROOT / "machines" / "mill.yaml")
