@@ -643,3 +643,35 @@ def test_logged_run_lines_up_with_the_stream(tmp_path, monkeypatch):
     chk = verify.measure(logged, comp, cref)
     assert chk.lag_periods.tolist() == [0] and chk.max_error < 1e-5
     assert np.abs(log.uc_V).max() > 0.1
+
+
+def test_virtual_cnc_stands_in_for_the_drive():
+    from postproc.config import NOMINAL
+    from postproc.identify.log import IdentLog
+    from postproc.linuxcnc.standin import drive_stand_in
+    from postproc.plant.simulator import simulate
+
+    n = 1200
+    cmd = np.zeros((n, 3))
+    cmd[100:1100, 0] = _smooth(0.0, 2.0, 1000)
+    cmd[1100:, 0] = 2.0
+    uc = np.zeros((n, 3))
+    uc[100:1100, 0] = 0.3
+    ones = np.ones(3, dtype=bool)
+    log = IdentLog(t_s=5.0 + np.arange(n) * 1e-3, cmd_mm=cmd, meas_mm=cmd.copy(),
+                   u_V=uc.copy(), present=ones, sample_period_s=1e-3, source="sim.log",
+                   uc_V=uc)
+    out, resp = drive_stand_in(log, MACHINE, NOMINAL)
+    # LinuxCNC's columns stay; the drive's come from the plant run on them
+    np.testing.assert_array_equal(out.cmd_mm, cmd)
+    np.testing.assert_array_equal(out.uc_V, uc)
+    np.testing.assert_array_equal(out.t_s, log.t_s)
+    ref = lref.Reference(t_s=np.arange(n) * 1e-3, position_mm=cmd, line=np.zeros(n, np.int64),
+                         sample_period_s=1e-3)
+    again = simulate(ref, MACHINE, NOMINAL, u_c_V=uc)
+    np.testing.assert_array_equal(out.meas_mm, again.measured_mm)
+    np.testing.assert_array_equal(out.u_V, again.u_a_V)
+    assert np.abs(out.meas_mm[:, 0] - cmd[:, 0]).max() > 1e-3      # a drive that lags
+    with pytest.raises(ValueError, match="with u_c"):
+        drive_stand_in(IdentLog(t_s=log.t_s, cmd_mm=cmd, meas_mm=cmd, u_V=uc, present=ones,
+                                sample_period_s=1e-3), MACHINE, NOMINAL)
