@@ -184,8 +184,9 @@ def main() -> None:
                 controller_reference(path, machine, options(machine),
                                      expected_s=float(planned.t_s[-1])))
         t_run = time.perf_counter() - t0
-        refs = {"linuxcnc": (cref.reference, compensate_segments(cref, machine,
-                                                                 jobs=args.jobs).u_c_V),
+        refs = {"linuxcnc": (cref.reference, compensate_segments(
+                    cref, machine, jobs=args.jobs,
+                    du_max_V=options(machine)["du_max_V"]).u_c_V),
                 "postproc": (planned, compensate(planned, machine, jobs=args.jobs).u_c_V)}
         for rname, (ref, uc) in refs.items():
             lag = ideal_lag(ref, machine)

@@ -261,7 +261,8 @@ def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
 
 def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: int = 1,
                         executor: cf.Executor | None = None,
-                        progress: Callable[[int, int], None] | None = None) -> Compensation:
+                        progress: Callable[[int, int], None] | None = None,
+                        du_max_V: float | None = None) -> Compensation:
     """NMPFP on each stream segment alone; u_c is zero outside them.
 
     Each segment is solved as a reference of its own (u_c starts at 0, and compensate
@@ -272,6 +273,10 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     integrator loaded). The predicted errors come from simulating the nominal model over
     the whole reference with the whole, stitched u_c.
 
+    ``du_max_V`` (``controller.linuxcnc.du_max_V``) replaces the machine file's Δū for
+    the stream: LinuxCNC reverses an axis under a step of acceleration (no jerk limit),
+    and u_c must swing by the friction step, d_s+ − d_s−, around the reversal.
+
     Returns
     -------
     Compensation
@@ -280,6 +285,8 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     from postproc.nmpfp.compensate import _start_states, compensate
     from postproc.drive.model import machine_models, simulate
 
+    if du_max_V is not None:
+        machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_max_V)))
     ref = cref.reference
     models = machine_models(machine)
     R = ref.position_mm
@@ -355,12 +362,14 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
     cref = controller_reference(program_path, machine, options(machine),
                                 expected_s=float(planned.t_s[-1]) + 2.0,
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
-    comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
-                               progress=Progress("NMPFP", quiet))
     opts = options(machine)
+    comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
+                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"])
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
             "configuration": (f"{opts['ini']} (HAL: {opts['ini_hal']})" if opts["ini"]
                               else "simulator made from the machine file"),
+            "du_max_V": opts["du_max_V"] if opts["du_max_V"] is not None
+            else machine.nmpfp.du_max_V,
             "duration_s": round(float(cref.reference.t_s[-1]), 6),
             "planner_duration_s": round(float(planned.t_s[-1]), 6),
             "segments": cref.segments.tolist()}

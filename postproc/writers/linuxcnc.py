@@ -39,7 +39,8 @@ planner settings, checked against the machine file; :mod:`postproc.linuxcnc.ini`
 they run as they are), ``log`` (false; true adds the run logger of ``postproc refine`` to
 ``<stem>.hal``: :func:`postproc.linuxcnc.hal.log_lines`) and ``log_signals`` (the
 configuration's signals it samples, patterns as ``postproc identify --hal-cmd`` takes;
-pncconf's names by default).
+pncconf's names by default), ``du_max_V`` (the stream's Δū, V per servo period; the
+machine file's ``nmpfp.du_max_V`` by default).
 """
 
 from __future__ import annotations
@@ -98,6 +99,9 @@ OPTIONS: dict[str, Option] = {
     "log_signals": Option(dict(HAL_SIGNALS), _log_signals,
                           "the configuration's HAL signals the logger samples: patterns "
                           "with {axis} or {joint} for cmd_mm, meas_mm, u_V"),
+    "du_max_V": Option(None, number(above=0.0),
+                       "V per servo period, Δū of the stream (default: nmpfp.du_max_V); "
+                       "LinuxCNC reverses axes under a step of acceleration"),
     "ini": Option("", text(), "the user's LinuxCNC INI the controller run takes its motion "
                               "settings from (relative to the machine file)"),
     "ini_hal": Option("sim", choice("sim", "user"),

@@ -675,3 +675,29 @@ def test_virtual_cnc_stands_in_for_the_drive():
     with pytest.raises(ValueError, match="with u_c"):
         drive_stand_in(IdentLog(t_s=log.t_s, cmd_mm=cmd, meas_mm=cmd, u_V=uc, present=ones,
                                 sample_period_s=1e-3), MACHINE, NOMINAL)
+
+
+def test_stream_rate_bound_option(tmp_path):
+    # a reversal: u_c must swing by the friction step, at most du_max_V per period
+    n_pre, n = 5, 700
+    x = np.concatenate([np.zeros(60), _smooth(0.0, 0.4, 250), _smooth(0.4, 0.0, 250),
+                        np.zeros(n - 560)])
+    gate = np.zeros(n_pre + n + 20, dtype=bool)
+    gate[n_pre:n_pre + n] = True
+    pos = np.zeros((len(gate), 3))
+    pos[n_pre:n_pre + n, 0] = x
+    z = np.zeros(len(gate), np.int64)
+    rec = Recording(position_mm=pos, bias=np.zeros_like(pos), line=z, gate=gate, depth=z,
+                    underruns=z, sample_period_s=0.001, version="test")
+    one = "G21 G90\nG1 F600 X1\nX0\nM2\n"
+    cref = lref.from_recording(rec, one, _segments(one), Path("p.ngc"))
+    rates = {}
+    for du in (None, 0.01):
+        uc = lref.compensate_segments(cref, MACHINE, du_max_V=du).u_c_V[:, 0]
+        rates[du] = np.abs(np.diff(uc)).max()
+    assert rates[0.01] <= 0.01 + 1e-9 < rates[None] <= MACHINE.nmpfp.du_max_V + 1e-9
+    from postproc.errors import MachineFileError
+
+    m = _machine_with(tmp_path, "{du_max_V: 0}")
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.du_max_V: must be above 0"):
+        linuxcnc.options(m)
