@@ -21,6 +21,7 @@ their one home.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 
 import numpy as np
@@ -84,7 +85,31 @@ def _max_um(error_um: np.ndarray) -> dict[str, float]:
     return {a: float(np.max(np.abs(error_um[:, j]))) for j, a in enumerate(AXES)}
 
 
-def machine_spread(comp: Compensation, machine: Machine) -> Spread:
+def _scenario_max_um(reference, machine: Machine, plant: Plant,
+                     u_c_V: np.ndarray | None) -> dict[str, float]:
+    """One simulation of the spread, reduced in the worker to its max |R − P| per axis."""
+    return _max_um(simulate(reference, machine, plant, u_c_V).error_um)
+
+
+def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = None) -> list:
+    """Start the spread's runs without compensation, one per plant of :func:`spread_plants`.
+
+    They need no u_c, so the main job submits them before NMPFP: they keep busy the workers
+    that NMPFP's last chunks leave idle. Pass the result to :func:`machine_spread`.
+
+    Returns
+    -------
+    list
+        Per plant, a future of (or, without ``executor``, the) max |R − P| per axis, µm.
+    """
+    runs = [(reference, machine, plant, None) for plant in spread_plants(machine)]
+    if executor is None:
+        return [_scenario_max_um(*r) for r in runs]
+    return [executor.submit(_scenario_max_um, *r) for r in runs]
+
+
+def machine_spread(comp: Compensation, machine: Machine,
+                   executor: cf.Executor | None = None, baseline: list | None = None) -> Spread:
     """Simulate the compensation on every plant of :func:`spread_plants`.
 
     Parameters
@@ -93,6 +118,11 @@ def machine_spread(comp: Compensation, machine: Machine) -> Spread:
         The main job's result: its reference (N, 3) mm, u_c (N, 3) V and the nominal
         predicted error with u_c, (N, 3) µm.
     machine : Machine
+    executor : concurrent.futures.Executor, optional
+        Runs the simulations, e.g. the main job's; None: in this process, in order. The
+        result does not depend on it.
+    baseline : list, optional
+        :func:`spread_baseline` of ``comp.reference``, started earlier; computed here if None.
 
     Returns
     -------
@@ -100,10 +130,15 @@ def machine_spread(comp: Compensation, machine: Machine) -> Spread:
         Per scenario and axis the max |R − P| in µm without and with u_c, and per axis the
         nominal predicted max error.
     """
-    scenarios = []
-    for plant in spread_plants(machine):
-        none = simulate(comp.reference, machine, plant, None)
-        with_uc = simulate(comp.reference, machine, plant, comp.u_c_V)
-        scenarios.append(SpreadScenario(plant.name, _max_um(none.error_um),
-                                        _max_um(with_uc.error_um)))
-    return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=tuple(scenarios))
+    plants = spread_plants(machine)
+    if baseline is None:
+        baseline = spread_baseline(comp.reference, machine, executor)
+    runs = [(comp.reference, machine, plant, comp.u_c_V) for plant in plants]
+    if executor is None:
+        with_uc = [_scenario_max_um(*r) for r in runs]
+    else:
+        with_uc = [f.result() for f in [executor.submit(_scenario_max_um, *r) for r in runs]]
+    none = [b.result() if isinstance(b, cf.Future) else b for b in baseline]
+    scenarios = tuple(SpreadScenario(plant.name, n, u)
+                      for plant, n, u in zip(plants, none, with_uc))
+    return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=scenarios)
