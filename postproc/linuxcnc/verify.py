@@ -46,8 +46,12 @@ class StreamCheck:
 
 def replay(out_dir: Path, stem: str, machine: Machine, comp: Compensation,
            cref: ControllerReference, scale: float = 1.0, digital_out: int = 0,
-           rearm_m_code: int = 150, keep: Path | None = None) -> StreamCheck:
-    """Run ``<stem>.linuxcnc.ngc`` with ``<stem>.hal`` from ``out_dir`` and measure it."""
+           rearm_m_code: int = 150, keep: Path | None = None,
+           log_to: Path | None = None) -> StreamCheck:
+    """Run ``<stem>.linuxcnc.ngc`` with ``<stem>.hal`` from ``out_dir`` and measure it.
+
+    ``log_to``: where to put the run log, when ``<stem>.hal`` has the logger.
+    """
     out_dir = Path(out_dir)
     names = [f"{stem}.linuxcnc.ngc", f"{stem}.hal", f"{stem}.rearm.hal", f"{stem}.stream",
              f"M{rearm_m_code}"]
@@ -56,7 +60,7 @@ def replay(out_dir: Path, stem: str, machine: Machine, comp: Compensation,
     rec = run_copy(run_files(files, stem), names[0], machine, max(4, digital_out + 1),
                    expected_s=float(cref.reference.t_s[-1]), keep=keep,
                    user_ini=user_ini_of(opts, machine), ini_hal=opts["ini_hal"],
-                   cmd_signals=cmd_signals(opts))
+                   cmd_signals=cmd_signals(opts), log_to=log_to)
     return measure(rec, comp, cref, scale)
 
 

@@ -434,13 +434,15 @@ def _streamed(work: Path, stem: str, cref) -> Compensation:
 @pytest.mark.slow
 @pytest.mark.parametrize("stem", ["fan", "pocket"])
 def test_stream_reaches_the_drive_in_step_with_linuxcnc(tmp_path, monkeypatch, stem):
-    work = _job(tmp_path, stem)
+    # fan runs with the logger (controller.linuxcnc.log), which must not change the motion
+    machine = _machine_with(tmp_path, "{log: true}") if stem == "fan" else MACHINE
+    work = _job(tmp_path, stem, Path(machine.source))
     before = hashlib.sha256((ROOT / "samples" / f"{stem}.nc").read_bytes()).hexdigest()
     assert hashlib.sha256((work / f"{stem}.nc").read_bytes()).hexdigest() == before
     report = (work / f"{stem}.report.json").read_text()
     assert '"source": "linuxcnc"' in report
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    cref = lref.controller_reference(work / f"{stem}.nc", MACHINE, linuxcnc.options(MACHINE),
+    cref = lref.controller_reference(work / f"{stem}.nc", machine, linuxcnc.options(machine),
                                      expected_s=40.0)
     assert cref.cached                       # the job's run, not a new one
     comp = _streamed(work, stem, cref)
@@ -450,12 +452,41 @@ def test_stream_reaches_the_drive_in_step_with_linuxcnc(tmp_path, monkeypatch, s
     assert np.abs(np.diff(comp.u_c_V, axis=0)).max() <= du
     for a, b in cref.segments:
         assert np.abs(comp.u_c_V[a]).max() <= du and np.all(comp.u_c_V[b - 1] == 0)
-    chk = verify.replay(work, stem, MACHINE, comp, cref)
+    log = tmp_path / f"{stem}.log" if stem == "fan" else None
+    chk = verify.replay(work, stem, machine, comp, cref, log_to=log)
     assert chk.max_position_diff_mm < 1e-6   # LinuxCNC repeats the motion
     assert np.all(np.abs(chk.lag_periods) <= 2), chk.lag_periods
     assert chk.max_error < 1e-5              # halsampler prints 6 decimals
     assert chk.rows_left == 0
     assert chk.underruns <= 2
+    if log is not None:
+        _check_run_log(log, chk.recording, comp, cref, machine)
+
+
+def _check_run_log(path: Path, rec: Recording, comp: Compensation, cref, machine) -> None:
+    """The logger's rows line up with the recorder's and with the stream."""
+    from postproc.identify.log import read_run_log
+
+    log = read_run_log(path, machine.sample_period_s, 10.0)
+    # one log row per recorded servo period, from the same first period, over the program
+    # (the two halsamplers are stopped one after the other: either may end a few rows later)
+    n = min(len(rec), len(log))
+    assert n > np.flatnonzero(rec.gate)[-1] + 1
+    rec = Recording(*(getattr(rec, f)[:n] for f in ("position_mm", "bias", "line", "gate",
+                                                    "depth", "underruns")),
+                    sample_period_s=rec.sample_period_s, version=rec.version)
+    np.testing.assert_allclose(log.cmd_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
+    # the loop-back simulator's feedback: the command, copied after motion in the period
+    np.testing.assert_allclose(log.meas_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
+    # u_c as applied: the bias the pid saw, and the stream row for its sample
+    np.testing.assert_allclose(log.uc_V[:n], rec.bias, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(log.u_V[:n], rec.bias, rtol=0, atol=1e-6)   # zero pid gains
+    logged = Recording(position_mm=log.cmd_mm[:n], bias=log.uc_V[:n], line=rec.line,
+                       gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
+                       sample_period_s=rec.sample_period_s, version=rec.version)
+    chk = verify.measure(logged, comp, cref)
+    assert chk.lag_periods.tolist() == [0] and chk.max_error < 1e-5
+    assert np.abs(log.uc_V).max() > 0.1
 
 
 @needs_linuxcnc
@@ -605,44 +636,6 @@ def test_controller_run_adds_its_recorder_to_the_loggers_sampler():
     assert lrun._with_recorder_channel({"stream.hal": "a\n"})[1] == 0
     rec = sim.record_hal_text(10, 1)
     assert "loadrt" not in rec and "addf sampler.1 servo-thread" in rec
-
-
-@needs_linuxcnc
-@pytest.mark.slow
-def test_logged_run_lines_up_with_the_stream(tmp_path, monkeypatch):
-    from postproc.identify.log import read_run_log
-    from postproc.linuxcnc.run import run_copy
-
-    machine = _machine_with(tmp_path, "{log: true}")
-    work = _job(tmp_path, "fan", Path(machine.source))
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    cref = lref.controller_reference(work / "fan.nc", machine, linuxcnc.options(machine),
-                                     expected_s=20.0)
-    assert cref.cached                       # the logger is not part of the controller run
-    comp = _streamed(work, "fan", cref)
-    names = ["fan.linuxcnc.ngc", "fan.hal", "fan.rearm.hal", "fan.stream", "M150"]
-    files = lref.run_files({n: (work / n).read_text() for n in names}, "fan")
-    rec = run_copy(files, names[0], machine, 4, expected_s=20.0, log_to=tmp_path / "fan.log")
-    log = read_run_log(tmp_path / "fan.log", machine.sample_period_s, 10.0)
-    # one log row per recorded servo period, from the same first period, over the program
-    # (the two halsamplers are stopped one after the other: either may end a few rows later)
-    n = min(len(rec), len(log))
-    assert n > np.flatnonzero(rec.gate)[-1] + 1
-    rec = Recording(*(getattr(rec, f)[:n] for f in ("position_mm", "bias", "line", "gate",
-                                                    "depth", "underruns")),
-                    sample_period_s=rec.sample_period_s, version=rec.version)
-    np.testing.assert_allclose(log.cmd_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
-    # the loop-back simulator's feedback: the command, copied after motion in the period
-    np.testing.assert_allclose(log.meas_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
-    # u_c as applied: the bias the pid saw, and the stream row for its sample
-    np.testing.assert_allclose(log.uc_V[:n], rec.bias, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(log.u_V[:n], rec.bias, rtol=0, atol=1e-6)   # zero pid gains
-    logged = Recording(position_mm=log.cmd_mm[:n], bias=log.uc_V[:n], line=rec.line,
-                       gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
-                       sample_period_s=rec.sample_period_s, version=rec.version)
-    chk = verify.measure(logged, comp, cref)
-    assert chk.lag_periods.tolist() == [0] and chk.max_error < 1e-5
-    assert np.abs(log.uc_V).max() > 0.1
 
 
 def test_virtual_cnc_stands_in_for_the_drive():
