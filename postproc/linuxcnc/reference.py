@@ -34,8 +34,10 @@ import numpy as np
 
 from postproc.canon import Compensation, Reference
 from postproc.errors import InputError
+from postproc.identify.plan import hal_signal_names
 from postproc.linuxcnc import hal as lhal
 from postproc.linuxcnc import ini as lini
+from postproc.linuxcnc import sim as lsim
 from postproc.linuxcnc import program as lprog
 from postproc.linuxcnc.run import Recording, linuxcnc_version, run_copy
 from postproc.config import Machine
@@ -43,7 +45,7 @@ from postproc.config import Machine
 #: Periods between a segment's end row and the end of the gate in the recording.
 MARGIN_PERIODS = 10
 #: Bump when what a recording means changes (invalidates the cache).
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -98,8 +100,11 @@ def copy_files(source: str, segs: tuple[lprog.Segment, ...], stem: str,
     return {
         f"{stem}.linuxcnc.ngc": lprog.program_copy(source, segs, opts["digital_out"],
                                                    opts["settle_s"], opts["rearm_m_code"]),
-        f"{stem}.hal": lhal.hal_text(len(rows), opts["digital_out"], opts["bias_pins"],
-                                     opts["thread"], stream_name, comment, opts["preroll_s"]),
+        f"{stem}.hal": lhal.hal_text(
+            len(rows), opts["digital_out"], opts["bias_pins"], opts["thread"], stream_name,
+            comment, opts["preroll_s"],
+            lhal.log_lines(stem, hal_signal_names(opts["log_signals"]),
+                           opts["output_scale_per_V"], opts["thread"]) if opts["log"] else None),
         f"{stem}.rearm.hal": lhal.rearm_text(len(rows), opts["thread"], f"{stem}.stream"),
         f"{stem}.stream": buf.getvalue(),
         f"M{opts['rearm_m_code']}": lhal.REARM_SCRIPT,
@@ -152,9 +157,10 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
     user_ini = user_ini_of(opts, machine)      # refused before LinuxCNC is even looked for
     version = linuxcnc_version()
     stem = program_path.stem
+    # the logger (a sampler) does not change the motion: the run and its key leave it out
     files = copy_files(source, segs, stem, [np.zeros((0, 3))] * len(segs),
                        {**opts, "bias_pins": {"X": "pid.0.bias", "Y": "pid.1.bias",
-                                              "Z": "pid.2.bias"}},
+                                              "Z": "pid.2.bias"}, "log": False},
                        f"{stem}.stream")
     # keyed by what LinuxCNC runs: the copy and the HAL file themselves (so any change of
     # their rules invalidates it), the machine file, the user's INI and LinuxCNC's version
@@ -180,7 +186,8 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
     if rec is None:
         rec = run_copy(run_files(files, stem), f"{stem}.linuxcnc.ngc", machine,
                        max(4, opts["digital_out"] + 1), expected_s=expected_s,
-                       progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"])
+                       progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"],
+                       cmd_signals=cmd_signals(opts))
         _save(cache, rec)
     return from_recording(rec, source, segs, program_path, cached)
 
@@ -192,6 +199,14 @@ def user_ini_of(opts: dict[str, Any], machine: Machine) -> lini.UserIni | None:
     ini = lini.read_ini(opts["ini"])
     lini.check_against(ini, machine)
     return ini
+
+
+def cmd_signals(opts: dict[str, Any]) -> tuple[str, ...]:
+    """The signals of the joints' position commands in the run's HAL: the simulator's, or
+    with the user's own HAL files (``ini_hal: user``) the logger's ``cmd_mm`` signals."""
+    if opts.get("ini") and opts["ini_hal"] == "user":
+        return tuple(hal_signal_names(opts["log_signals"])[0::3])
+    return lsim.CMD_SIGNALS
 
 
 def ini_key(ini: lini.UserIni, ini_hal: str) -> dict[str, str]:
@@ -246,7 +261,8 @@ def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
 
 def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: int = 1,
                         executor: cf.Executor | None = None,
-                        progress: Callable[[int, int], None] | None = None) -> Compensation:
+                        progress: Callable[[int, int], None] | None = None,
+                        du_max_V: float | None = None) -> Compensation:
     """NMPFP on each stream segment alone; u_c is zero outside them.
 
     Each segment is solved as a reference of its own (u_c starts at 0, and compensate
@@ -257,6 +273,10 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     integrator loaded). The predicted errors come from simulating the nominal model over
     the whole reference with the whole, stitched u_c.
 
+    ``du_max_V`` (``controller.linuxcnc.du_max_V``) replaces the machine file's Δū for
+    the stream: LinuxCNC reverses an axis under a step of acceleration (no jerk limit),
+    and u_c must swing by the friction step, d_s+ − d_s−, around the reversal.
+
     Returns
     -------
     Compensation
@@ -265,6 +285,8 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     from postproc.nmpfp.compensate import _start_states, compensate
     from postproc.drive.model import machine_models, simulate
 
+    if du_max_V is not None:
+        machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_max_V)))
     ref = cref.reference
     models = machine_models(machine)
     R = ref.position_mm
@@ -340,12 +362,14 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
     cref = controller_reference(program_path, machine, options(machine),
                                 expected_s=float(planned.t_s[-1]) + 2.0,
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
-    comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
-                               progress=Progress("NMPFP", quiet))
     opts = options(machine)
+    comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
+                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"])
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
             "configuration": (f"{opts['ini']} (HAL: {opts['ini_hal']})" if opts["ini"]
                               else "simulator made from the machine file"),
+            "du_max_V": opts["du_max_V"] if opts["du_max_V"] is not None
+            else machine.nmpfp.du_max_V,
             "duration_s": round(float(cref.reference.t_s[-1]), 6),
             "planner_duration_s": round(float(planned.t_s[-1]), 6),
             "segments": cref.segments.tolist()}

@@ -62,7 +62,7 @@ from postproc.drive import step
 from postproc.drive.friction import sticking, stribeck_scalar
 from postproc.drive.model import AxisModel, initial_state, machine_models, simulate_axis
 from postproc.nmpfp.predict import Predictor
-from postproc.nmpfp.qp import SOLVERS, make_qp
+from postproc.nmpfp.qp import DEFAULT_SOLVER, SOLVERS, make_qp
 
 #: ``solver`` values: the SCP back ends, and the paper-faithful NLP reference.
 NLP_SOLVER = "trust-constr"
@@ -130,7 +130,10 @@ def _qp_for(solver: str, cfg: NmpfpConfig, M: np.ndarray, m: int | None = None):
     if key not in _QP_CACHE:
         _QP_CACHE[key] = make_qp(solver, cfg.n_p, cfg.n_c, cfg.prox_weight, M, cfg.du_max_V, m,
                                  weighted)
-    return _QP_CACHE[key]
+    qp = _QP_CACHE[key]
+    if hasattr(qp, "reset"):
+        qp.reset()          # a back end's warm start must not carry over from another chunk
+    return qp
 
 
 def ramp_to_zero(uc_V: np.ndarray, du_max_V: float) -> int:
@@ -415,7 +418,7 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
 
 
 def compensate(reference: Reference, machine: Machine, *,
-               executor: cf.Executor | None = None, jobs: int = 1, solver: str = "clarabel",
+               executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
                x0: np.ndarray | None = None,
                target_offset_mm: np.ndarray | None = None) -> Compensation:
@@ -433,8 +436,10 @@ def compensate(reference: Reference, machine: Machine, *,
     jobs : int
         Worker count for the default executor.
     solver : str
-        "clarabel" (SCP, cvxpy + Clarabel), "daqp" / "piqp" (SCP, dense QP, faster)
-        or "trust-constr" (the paper-faithful NLP reference, slow).
+        "daqp" (the default, :data:`~postproc.nmpfp.qp.DEFAULT_SOLVER`) / "piqp" (SCP, the
+        subproblem in dense form), "clarabel" (SCP, the subproblem as written in cvxpy,
+        solved by Clarabel: the reference) or "trust-constr" (the paper-faithful NLP
+        reference, slow).
     progress : callable(done, total), optional
         Called as tasks complete.
     x0 : (3, m, 4) ndarray, optional

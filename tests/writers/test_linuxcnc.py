@@ -402,7 +402,7 @@ def _have_linuxcnc() -> bool:
 needs_linuxcnc = pytest.mark.skipif(not _have_linuxcnc(), reason="LinuxCNC not installed")
 
 
-def _job(tmp_path: Path, stem: str):
+def _job(tmp_path: Path, stem: str, machine: Path = ROOT / "machines" / "mill.yaml"):
     """The main job with the linuxcnc writer on a sample part; its outputs and run."""
     work = tmp_path / stem
     work.mkdir()
@@ -410,7 +410,7 @@ def _job(tmp_path: Path, stem: str):
     env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT), "XDG_CACHE_HOME": str(tmp_path),
            "OPENBLAS_NUM_THREADS": "1", "HOME": str(tmp_path)}
     r = subprocess.run([sys.executable, "-m", "postproc", str(work / f"{stem}.nc"),
-                        "--machine", str(ROOT / "machines" / "mill.yaml"), "--writers",
+                        "--machine", str(machine), "--writers",
                         "linuxcnc", "--quiet", "--no-plot"], capture_output=True, text=True,
                        env=env)
     assert r.returncode == 0, r.stderr
@@ -434,13 +434,15 @@ def _streamed(work: Path, stem: str, cref) -> Compensation:
 @pytest.mark.slow
 @pytest.mark.parametrize("stem", ["fan", "pocket"])
 def test_stream_reaches_the_drive_in_step_with_linuxcnc(tmp_path, monkeypatch, stem):
-    work = _job(tmp_path, stem)
+    # fan runs with the logger (controller.linuxcnc.log), which must not change the motion
+    machine = _machine_with(tmp_path, "{log: true}") if stem == "fan" else MACHINE
+    work = _job(tmp_path, stem, Path(machine.source))
     before = hashlib.sha256((ROOT / "samples" / f"{stem}.nc").read_bytes()).hexdigest()
     assert hashlib.sha256((work / f"{stem}.nc").read_bytes()).hexdigest() == before
     report = (work / f"{stem}.report.json").read_text()
     assert '"source": "linuxcnc"' in report
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    cref = lref.controller_reference(work / f"{stem}.nc", MACHINE, linuxcnc.options(MACHINE),
+    cref = lref.controller_reference(work / f"{stem}.nc", machine, linuxcnc.options(machine),
                                      expected_s=40.0)
     assert cref.cached                       # the job's run, not a new one
     comp = _streamed(work, stem, cref)
@@ -450,12 +452,41 @@ def test_stream_reaches_the_drive_in_step_with_linuxcnc(tmp_path, monkeypatch, s
     assert np.abs(np.diff(comp.u_c_V, axis=0)).max() <= du
     for a, b in cref.segments:
         assert np.abs(comp.u_c_V[a]).max() <= du and np.all(comp.u_c_V[b - 1] == 0)
-    chk = verify.replay(work, stem, MACHINE, comp, cref)
+    log = tmp_path / f"{stem}.log" if stem == "fan" else None
+    chk = verify.replay(work, stem, machine, comp, cref, log_to=log)
     assert chk.max_position_diff_mm < 1e-6   # LinuxCNC repeats the motion
     assert np.all(np.abs(chk.lag_periods) <= 2), chk.lag_periods
     assert chk.max_error < 1e-5              # halsampler prints 6 decimals
     assert chk.rows_left == 0
     assert chk.underruns <= 2
+    if log is not None:
+        _check_run_log(log, chk.recording, comp, cref, machine)
+
+
+def _check_run_log(path: Path, rec: Recording, comp: Compensation, cref, machine) -> None:
+    """The logger's rows line up with the recorder's and with the stream."""
+    from postproc.identify.log import read_run_log
+
+    log = read_run_log(path, machine.sample_period_s, 10.0)
+    # one log row per recorded servo period, from the same first period, over the program
+    # (the two halsamplers are stopped one after the other: either may end a few rows later)
+    n = min(len(rec), len(log))
+    assert n > np.flatnonzero(rec.gate)[-1] + 1
+    rec = Recording(*(getattr(rec, f)[:n] for f in ("position_mm", "bias", "line", "gate",
+                                                    "depth", "underruns")),
+                    sample_period_s=rec.sample_period_s, version=rec.version)
+    np.testing.assert_allclose(log.cmd_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
+    # the loop-back simulator's feedback: the command, copied after motion in the period
+    np.testing.assert_allclose(log.meas_mm[:n], rec.position_mm, rtol=0, atol=1e-6)
+    # u_c as applied: the bias the pid saw, and the stream row for its sample
+    np.testing.assert_allclose(log.uc_V[:n], rec.bias, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(log.u_V[:n], rec.bias, rtol=0, atol=1e-6)   # zero pid gains
+    logged = Recording(position_mm=log.cmd_mm[:n], bias=log.uc_V[:n], line=rec.line,
+                       gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
+                       sample_period_s=rec.sample_period_s, version=rec.version)
+    chk = verify.measure(logged, comp, cref)
+    assert chk.lag_periods.tolist() == [0] and chk.max_error < 1e-5
+    assert np.abs(log.uc_V).max() > 0.1
 
 
 @needs_linuxcnc
@@ -547,3 +578,119 @@ def test_reference_from_the_users_own_ini(tmp_path, monkeypatch):
     assert _motion_end(cref) > _motion_end(generated) + 10
     assert lref.controller_reference(prog, no_blend, linuxcnc.options(no_blend),
                                      expected_s=5.0).cached
+
+
+# --------------------------------------------------------------------------- the run logger
+def test_logger_samples_the_run_log_columns_in_order():
+    opts = {**linuxcnc.options(MACHINE), "log": True}
+    segs = _segments(PROGRAM)
+    files = lref.copy_files(PROGRAM, segs, "part", [np.zeros((4, 3))] * len(segs), opts,
+                            "part.stream")
+    hal = files["part.hal"].splitlines()
+    loadrt = hal.index("loadrt sampler depth=16384 cfg=" + "f" * 12)
+    nets = [ln for ln in hal[loadrt:] if ln.startswith("net ")]
+    want = [sig for a in "xyz" for sig in (f"{a}-pos-cmd", f"{a}-pos-fb", f"{a}-output",
+                                           f"postproc-uc-{a}")]
+    assert nets == [f"net {sig} => sampler.0.pin.{i}" for i, sig in enumerate(want)]
+    assert hal[-1] == "addf sampler.0 servo-thread"       # after the pid: this period's u
+    assert "halsampler -c 0 -t > part.log" in files["part.hal"]
+    assert "scale" not in files["part.hal"]
+    # controller units: u and u_c are divided by output_scale_per_V on their way to the log
+    files = lref.copy_files(PROGRAM, segs, "part", [np.zeros((4, 3))] * len(segs),
+                            {**opts, "output_scale_per_V": 4.0,
+                             "log_signals": {"u_V": "{axis}-dac"}}, "part.stream")
+    hal = files["part.hal"].splitlines()
+    assert "net postproc-log-u-y => sampler.0.pin.6" in hal
+    assert "net y-dac => postproc-log-u-y.in" in hal and "setp postproc-log-u-y.gain 0.25" in hal
+    assert hal.index("addf postproc-log-uc-z servo-thread") < hal.index("addf sampler.0 "
+                                                                        "servo-thread")
+    # off by default; the controller run never has it (it does not change the motion)
+    assert "sampler" not in lref.copy_files(PROGRAM, segs, "part", [np.zeros((4, 3))] * 2,
+                                            linuxcnc.options(MACHINE), "s")["part.hal"]
+
+
+def test_logger_options_are_checked(tmp_path):
+    from postproc.errors import MachineFileError
+
+    m = _machine_with(tmp_path, "{log: yes please}")
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.log: must be true"):
+        linuxcnc.options(m)
+    m = _machine_with(tmp_path, "{log: true, log_signals: {u_V: out}}")
+    with pytest.raises(MachineFileError, match=r"log_signals.*same name twice"):
+        linuxcnc.options(m)
+    m = _machine_with(tmp_path, "{log: true, log_signals: {uc_V: '{axis}-uc'}}")
+    with pytest.raises(MachineFileError, match=r"log_signals: has unknown key 'uc_V'"):
+        linuxcnc.options(m)
+
+
+def test_controller_run_adds_its_recorder_to_the_loggers_sampler():
+    from postproc.linuxcnc import run as lrun
+    from postproc.linuxcnc import sim
+
+    files, channel = lrun._with_recorder_channel({"stream.hal": "a\nloadrt sampler depth=100 "
+                                                  "cfg=ffff\nb\n"})
+    assert channel == 1
+    assert files["stream.hal"].splitlines()[1] == (f"loadrt sampler depth=100,"
+                                                   f"{lrun.RECORD_DEPTH} cfg=ffff,"
+                                                   f"{sim.record_cfg()}")
+    assert lrun._with_recorder_channel({"stream.hal": "a\n"})[1] == 0
+    rec = sim.record_hal_text(10, 1)
+    assert "loadrt" not in rec and "addf sampler.1 servo-thread" in rec
+
+
+def test_virtual_cnc_stands_in_for_the_drive():
+    from postproc.config import NOMINAL
+    from postproc.identify.log import IdentLog
+    from postproc.linuxcnc.standin import drive_stand_in
+    from postproc.plant.simulator import simulate
+
+    n = 1200
+    cmd = np.zeros((n, 3))
+    cmd[100:1100, 0] = _smooth(0.0, 2.0, 1000)
+    cmd[1100:, 0] = 2.0
+    uc = np.zeros((n, 3))
+    uc[100:1100, 0] = 0.3
+    ones = np.ones(3, dtype=bool)
+    log = IdentLog(t_s=5.0 + np.arange(n) * 1e-3, cmd_mm=cmd, meas_mm=cmd.copy(),
+                   u_V=uc.copy(), present=ones, sample_period_s=1e-3, source="sim.log",
+                   uc_V=uc)
+    out, resp = drive_stand_in(log, MACHINE, NOMINAL)
+    # LinuxCNC's columns stay; the drive's come from the plant run on them
+    np.testing.assert_array_equal(out.cmd_mm, cmd)
+    np.testing.assert_array_equal(out.uc_V, uc)
+    np.testing.assert_array_equal(out.t_s, log.t_s)
+    ref = lref.Reference(t_s=np.arange(n) * 1e-3, position_mm=cmd, line=np.zeros(n, np.int64),
+                         sample_period_s=1e-3)
+    again = simulate(ref, MACHINE, NOMINAL, u_c_V=uc)
+    np.testing.assert_array_equal(out.meas_mm, again.measured_mm)
+    np.testing.assert_array_equal(out.u_V, again.u_a_V)
+    assert np.abs(out.meas_mm[:, 0] - cmd[:, 0]).max() > 1e-3      # a drive that lags
+    with pytest.raises(ValueError, match="with u_c"):
+        drive_stand_in(IdentLog(t_s=log.t_s, cmd_mm=cmd, meas_mm=cmd, u_V=uc, present=ones,
+                                sample_period_s=1e-3), MACHINE, NOMINAL)
+
+
+def test_stream_rate_bound_option(tmp_path):
+    # a reversal: u_c must swing by the friction step, at most du_max_V per period
+    n_pre, n = 5, 700
+    x = np.concatenate([np.zeros(60), _smooth(0.0, 0.4, 250), _smooth(0.4, 0.0, 250),
+                        np.zeros(n - 560)])
+    gate = np.zeros(n_pre + n + 20, dtype=bool)
+    gate[n_pre:n_pre + n] = True
+    pos = np.zeros((len(gate), 3))
+    pos[n_pre:n_pre + n, 0] = x
+    z = np.zeros(len(gate), np.int64)
+    rec = Recording(position_mm=pos, bias=np.zeros_like(pos), line=z, gate=gate, depth=z,
+                    underruns=z, sample_period_s=0.001, version="test")
+    one = "G21 G90\nG1 F600 X1\nX0\nM2\n"
+    cref = lref.from_recording(rec, one, _segments(one), Path("p.ngc"))
+    rates = {}
+    for du in (None, 0.01):
+        uc = lref.compensate_segments(cref, MACHINE, du_max_V=du).u_c_V[:, 0]
+        rates[du] = np.abs(np.diff(uc)).max()
+    assert rates[0.01] <= 0.01 + 1e-9 < rates[None] <= MACHINE.nmpfp.du_max_V + 1e-9
+    from postproc.errors import MachineFileError
+
+    m = _machine_with(tmp_path, "{du_max_V: 0}")
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.du_max_V: must be above 0"):
+        linuxcnc.options(m)
