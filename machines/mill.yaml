@@ -118,7 +118,9 @@ nmpfp:                          # Section 3 and 4.1 of the paper
   # (postproc/nmpfp/compensate.py): h, settled on R with the integrator holding h × the
   # friction held at the stop (start_held: stop) or the last Coulomb level (coulomb), or
   # "model", eq. (7)'s rigid-stick rest state, whose integrator winds up over the rest.
-  start_scenarios: [0.0]        # a creeping drive's settled rest; [model] plans as before
+  # [0.0], a creeping drive's settled rest, is what the plants reward (README); it stays off
+  # until refine simulates the nominal model the same way (it simulates whole runs)
+  start_scenarios: [model]
   start_held: coulomb           # what h multiplies: coulomb | stop
 
 setup:                          # for the G-code interpreter

@@ -159,7 +159,7 @@ class NmpfpConfig:
     # Start states after a long rest whose errors the cost averages (postproc.nmpfp.compensate
     # .start_scenarios): "model" (the model's own rest state, eq. 7's rigid stick) or h, the
     # drive settled on R with its integrator holding h × the Coulomb level of its last motion.
-    start_scenarios: tuple[str | float, ...] = (0.0,)
+    start_scenarios: tuple[str | float, ...] = ("model",)
     # What h multiplies: "coulomb" (d_c± in the last motion's direction) or "stop" (the
     # friction the model held when it stuck at the last stop, u_c included).
     start_held: str = "coulomb"
@@ -321,7 +321,7 @@ def _friction_scales(s: Section, key: str) -> tuple[float, ...]:
 
 def _start_scenarios(s: Section, key: str) -> tuple[str | float, ...]:
     """``nmpfp.start_scenarios``: 1 to 5 distinct entries, each "model" or a number in [-1, 1]."""
-    v = s.raw(key, [0.0])
+    v = s.raw(key, ["model"])
     ok = isinstance(v, (list, tuple)) and 1 <= len(v) <= 5 and all(
         c == "model" or numbers_in([c], 1, -1.0, 1.0) for c in v)
     if not ok:
