@@ -1,14 +1,13 @@
 """Peak memory of the main job on a long generated program (issue 17: one hour <= 1 GB,
 growing linearly).
 
-A zig-zag program of the given motion time is generated; each measurement runs in a
-fresh subprocess and reads its peak RSS (resource.getrusage). The child runs the main
-job's stages at full size — front end + planner, the nominal-model predictions of the
-whole program, the machine file's writers and the report — with NMPFP computed on a
-prefix of the motion only (a full hour of NMPFP takes hours on this machine); the
-prefix's u_c is placed in an otherwise zero table of full size. NMPFP works chunk by
-chunk, so what it adds beyond the full-size (N, 3) arrays is measured at two prefix
-lengths and extrapolated linearly to the whole program — the printed figure says so.
+A zig-zag program of the given motion time is generated; each measurement runs the whole
+main job (:func:`postproc.commands.run.run_job` as ``postproc PROGRAM --machine
+machines/mill.yaml --jobs 1`` runs it: front end + planner, NMPFP on all three axes, the
+spread's 12 plant simulations, the report with its figure, the machine file's writers) in a
+fresh subprocess and reads its peak RSS (resource.getrusage). It is measured at half and at
+the full program length; the growth per minute of motion and the one-hour figure follow
+(extrapolated linearly unless ``--minutes 60``, and the output says which).
 
     PYTHONPATH=. python benchmarks/memory.py [--minutes 60] [--smoke]
 """
@@ -43,39 +42,19 @@ def write_program(path: Path, motion_s: float) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def child(program: Path, prefix_s: float, out: Path) -> None:
-    import numpy as np
+def child(program: Path, out: Path) -> None:
+    from postproc.commands.run import run_job
 
-    from postproc.canon import Compensation, Reference
-    from postproc.config import load_machine
-    from postproc.evaluate.files import report_producer
-    from postproc.evaluate.report import job_report
-    from postproc.job import program_reference
-    from postproc.nmpfp.compensate import compensate
-    from postproc.drive.model import machine_models, simulate
-    from postproc.outputs import write_outputs
-
-    machine = load_machine(ROOT / "machines" / "mill.yaml")
-    ref = program_reference(program, machine)
-    k = min(len(ref), int(prefix_s / ref.sample_period_s) + 1)
-    head = Reference(t_s=ref.t_s[:k], position_mm=ref.position_mm[:k], line=ref.line[:k],
-                     sample_period_s=ref.sample_period_s, source=ref.source)
-    part = compensate(head, machine, jobs=1)
-    u_c = np.zeros((len(ref), 3))
-    u_c[:k] = part.u_c_V
-    models = machine_models(machine)
-    comp = Compensation(reference=ref, u_c_V=u_c, error_none_um=simulate(ref, models).error_um,
-                        error_comp_um=simulate(ref, models, u_c).error_um, stats=part.stats)
-    report = job_report(comp, machine, program)
-    write_outputs(comp, machine, machine.controller.writers, out, program.stem, program,
-                  extra=[report_producer(report, f"{program.stem}.report", None)], inputs=[])
+    run_job(program, ROOT / "machines" / "mill.yaml", None, out, jobs=1, quiet=True)
+    rep = json.loads((out / f"{program.stem}.report.json").read_text())
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print(json.dumps({"motion_s": float(ref.t_s[-1]), "samples": len(ref), "peak_mb": peak_mb}))
+    print(json.dumps({"motion_s": rep["duration_s"], "samples": rep["samples"],
+                      "peak_mb": peak_mb}))
 
 
-def measure(program: Path, prefix_s: float, tmp: Path) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, __file__, "--child", str(program), str(prefix_s)],
+def measure(program: Path, tmp: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, __file__, "--child", str(program)],
                           env=env, cwd=tmp, capture_output=True, text=True, check=False)
     if proc.returncode:
         raise SystemExit(f"child failed:\n{proc.stderr[-3000:]}")
@@ -83,43 +62,37 @@ def measure(program: Path, prefix_s: float, tmp: Path) -> dict:
 
 
 def main() -> int:
-    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+    if len(sys.argv) == 3 and sys.argv[1] == "--child":
         with tempfile.TemporaryDirectory() as out:
-            child(Path(sys.argv[2]), float(sys.argv[3]), Path(out))
+            child(Path(sys.argv[2]), Path(out))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="motion time of the program")
-    ap.add_argument("--smoke", action="store_true", help="a one-minute program")
+    ap.add_argument("--smoke", action="store_true", help="a half-minute program")
     a = ap.parse_args()
-    minutes = 1.0 if a.smoke else a.minutes
-    prefixes = (0.5, 1.0) if a.smoke else (3.0, 6.0)
-    print(f"load average {os.getloadavg()[0]:.1f}; peak RSS per fresh process; NMPFP on a "
-          f"prefix, its share extrapolated")
+    minutes = 0.5 if a.smoke else a.minutes
+    print(f"load average {os.getloadavg()[0]:.1f}; peak RSS of the whole main job (jobs 1), "
+          f"one fresh process per program")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         rows = []
         for frac in (0.5, 1.0):
             prog = tmp / f"long_{frac:g}.nc"
             write_program(prog, minutes * 60.0 * frac)
-            r = measure(prog, prefixes[0], tmp)
+            r = measure(prog, tmp)
             rows.append(r)
-            print(f"program {r['motion_s'] / 60:6.2f} min ({r['samples']} samples), NMPFP on "
-                  f"{prefixes[0]:g} s: peak {r['peak_mb']:7.1f} MB")
+            print(f"program {r['motion_s'] / 60:6.2f} min ({r['samples']} samples): peak "
+                  f"{r['peak_mb']:7.1f} MB ({r['peak_mb'] * 2**20 / r['samples']:.0f} bytes "
+                  f"per sample)", flush=True)
         (a0, a1) = rows
         slope = (a1["peak_mb"] - a0["peak_mb"]) / (a1["motion_s"] - a0["motion_s"])
-        print(f"growth: {slope * 60:.2f} MB per minute of motion (full-size stages); "
-              f"doubling the program: x{a1['peak_mb'] / a0['peak_mb']:.2f} peak")
-        r2 = measure(tmp / "long_1.nc", prefixes[1], tmp)
-        nm_slope = (r2["peak_mb"] - a1["peak_mb"]) / (prefixes[1] - prefixes[0])
-        print(f"NMPFP on {prefixes[1]:g} s instead of {prefixes[0]:g} s: peak "
-              f"{r2['peak_mb']:.1f} MB ({nm_slope:+.2f} MB per second of NMPFP)")
+        print(f"growth: {slope * 60:.2f} MB per minute of motion; doubling the program: "
+              f"x{a1['peak_mb'] / a0['peak_mb']:.2f} peak")
         hour_s = 3600.0
-        stages = a1["peak_mb"] + slope * (hour_s - a1["motion_s"])
-        total = stages + max(nm_slope, 0.0) * (hour_s - prefixes[0])
+        total = a1["peak_mb"] + slope * (hour_s - a1["motion_s"])
         how = "measured" if abs(a1["motion_s"] - hour_s) < 60 else "extrapolated linearly"
-        print(f"one hour, full-size stages: {stages:.1f} MB ({how}); with NMPFP on the whole "
-              f"hour: {total:.1f} MB (EXTRAPOLATED from the prefixes, not measured); limit "
-              f"{LIMIT_MB:.0f} MB: {'ok' if total <= LIMIT_MB else 'ABOVE'}")
+        print(f"one hour: {total:.1f} MB ({how}); limit {LIMIT_MB:.0f} MB: "
+              f"{'ok' if total <= LIMIT_MB else 'ABOVE'}")
     return 0
 
 
