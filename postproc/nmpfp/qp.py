@@ -13,17 +13,18 @@ i.e. the box of eq. (17) in scaled units intersected with the trust region of ra
 Interchangeable back ends with one ``solve(E, G, lo, hi, dd) -> (δ, ok)`` contract
 (``dd`` = (∂d/∂ω, ∂d/∂u_a) of eq. (7) along the window, (n_p, 2)):
 
-* :class:`CvxpySparseQP` — the default, cvxpy + Clarabel in the *sparse* (simultaneous)
-  form: the tangent-linear model of eqs. (15), (7), (8) appears as banded equality
+* :class:`CvxpySparseQP` — the reference ("clarabel"), cvxpy + Clarabel in the *sparse*
+  (simultaneous) form, the subproblem as written once in cvxpy: the tangent-linear model of eqs. (15), (7), (8) appears as banded equality
   constraints whose only parameters are the 2·n_p friction derivatives, so the KKT
   system Clarabel factors is banded instead of holding the dense triangle of G.
 * :class:`CvxpyQP` — cvxpy + Clarabel in the condensed form ‖E + Gδ‖², G a
   lower-triangular ``cp.Parameter`` (the "obvious" form, kept for comparison).
-* :class:`DaqpQP` — the dense form ½δᵀHδ + fᵀδ, H = 2(GᵀG + λI), f = 2GᵀE, handed
-  straight to DAQP's active-set solver (no modelling layer).
-* :class:`PiqpQP` — the same dense form, PIQP's dense interior-point solver (the
-  fastest here: the solutions are bang-bang, many bounds active, which costs an
-  active-set method one iteration each).
+* :class:`DaqpQP` — the default (:data:`DEFAULT_SOLVER`): the dense form ½δᵀHδ + fᵀδ,
+  H = 2(GᵀG + λI), f = 2GᵀE, handed straight to DAQP's active-set solver (no modelling
+  layer), warm-started from the previous solve's active set; tested against the cvxpy forms.
+* :class:`PiqpQP` — the same dense form, PIQP's dense interior-point solver (its cost does
+  not grow with the number of active bounds, which costs an active-set method one
+  iteration each when it starts cold).
 """
 
 from __future__ import annotations
