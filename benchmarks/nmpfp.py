@@ -1,6 +1,6 @@
 """Benchmark of the NMPFP optimiser on the sample references, on one process.
 
-    PYTHONPATH=. python benchmarks/nmpfp.py [REF.csv ...] [--solvers clarabel,piqp]
+    PYTHONPATH=. python benchmarks/nmpfp.py [REF.csv ...] [--solvers daqp,clarabel,piqp]
                                             [--nlp-windows 40]
                                             [--friction-scales 0.9,1.0,1.1]
                                             [--input-weight 0.1]
@@ -89,17 +89,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("references", nargs="*", type=Path)
     ap.add_argument("--machine", type=Path, default=ROOT / "machines" / "mill.yaml")
-    ap.add_argument("--solvers", default="clarabel,piqp")
+    ap.add_argument("--solvers", default="daqp,clarabel,piqp",
+                    help="SCP back ends (the first is the default, clarabel the reference)")
     ap.add_argument("--nlp-windows", type=int, default=20, help="per axis; 0 skips the NLP")
     ap.add_argument("--friction-scales", default=None,
                     help="override nmpfp.friction_scales (the robust cost), e.g. 0.9,1.0,1.1")
     ap.add_argument("--input-weight", type=float, default=None,
                     help="override nmpfp.input_weight (um^2 per V^2)")
     ap.add_argument("--smoke", action="store_true",
-                    help="for CI: the circle's first 1.5 s, piqp, 2 NLP windows (checks it runs)")
+                    help="for CI: the circle's first 1.5 s, daqp, 2 NLP windows (checks it runs)")
     args = ap.parse_args(argv)
     if args.smoke:
-        args.solvers, args.nlp_windows = "piqp", 2
+        args.solvers, args.nlp_windows = "daqp", 2
         args.references = args.references or [ROOT / "samples" / "circle3d_ref.csv"]
     refs = args.references or [ROOT / "samples" / f for f in ("circle3d_ref.csv", "fan_ref.csv",
                                                               "butterfly_ref.csv")
