@@ -115,10 +115,7 @@ def _qp_for(solver: str, cfg: NmpfpConfig, M: np.ndarray):
     if key not in _QP_CACHE:
         _QP_CACHE[key] = make_qp(solver, cfg.n_p, cfg.n_c, cfg.prox_weight, M, cfg.du_max_V, m,
                                  weighted)
-    qp = _QP_CACHE[key]
-    if hasattr(qp, "reset"):
-        qp.reset()          # a back end's warm start must not carry over from another chunk
-    return qp
+    return _QP_CACHE[key]
 
 
 def ramp_to_zero(uc_V: np.ndarray, du_max_V: float) -> int:

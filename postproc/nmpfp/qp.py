@@ -21,7 +21,8 @@ Interchangeable back ends with one ``solve(E, G, lo, hi, dd) -> (δ, ok)`` contr
   lower-triangular ``cp.Parameter`` (the "obvious" form, kept for comparison).
 * :class:`DaqpQP` — the default (:data:`DEFAULT_SOLVER`): the dense form ½δᵀHδ + fᵀδ,
   H = 2(GᵀG + λI), f = 2GᵀE, handed straight to DAQP's active-set solver (no modelling
-  layer), warm-started from the previous solve's active set; tested against the cvxpy forms.
+  layer), warm-started within a window from the previous SCP iteration's active set;
+  tested against the cvxpy forms.
 * :class:`PiqpQP` — the same dense form, PIQP's dense interior-point solver (its cost does
   not grow with the number of active bounds, which costs an active-set method one
   iteration each when it starts cold).
@@ -217,12 +218,14 @@ def _coo(G: np.ndarray, rows: np.ndarray, cols: np.ndarray):
 class DaqpQP:
     """The subproblem in dense form, solved by DAQP (active set, bounds only).
 
-    Active-set warm start: each solve starts from the bounds active at the previous solve's
-    optimum (the next SCP iteration's, or after :meth:`shift`, the next window's), which
-    DAQP then corrects one bound per iteration; cold, a bang-bang step costs hundreds of
-    iterations. The guess only decides where the search starts: the subproblem is strictly
-    convex, so the optimum is the same (to rounding). :meth:`reset` forgets it, so that a
-    chunk never depends on what the thread solved before.
+    Active-set warm start: within a window, each SCP iteration's solve starts from the bounds
+    active at the previous iteration's optimum, which DAQP then corrects one bound per
+    iteration (cold, a bang-bang step costs hundreds). The guess only decides where the
+    search starts: the subproblem is strictly convex, so the optimum is the same to rounding.
+    :meth:`reset` forgets it at each window start (:func:`postproc.nmpfp.scp.solve_window`).
+    Carrying it on to the next window, shifted, saved a little more but moved butterfly's u_c
+    by up to 0.6 V: rounding-level differences of a step flip the SCP's choices where the
+    model is indifferent, so results would hang on the solve history; not kept.
 
     Parameters
     ----------
@@ -247,16 +250,8 @@ class DaqpQP:
         self._sense = np.zeros(n_c, dtype=np.int32)
 
     def reset(self) -> None:
-        """Forget the warm start (a new chunk begins)."""
+        """Forget the warm start (a new window begins)."""
         self._sense[:] = 0
-
-    def shift(self, n: int) -> None:
-        """Move the warm start on by ``n`` increments (the next window); new ones free."""
-        if 0 < n < self.n_c:
-            self._sense[:-n] = self._sense[n:].copy()
-            self._sense[-n:] = 0
-        elif n >= self.n_c:
-            self._sense[:] = 0
 
     def solve(self, E: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               dd: np.ndarray | None = None,

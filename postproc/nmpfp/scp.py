@@ -133,8 +133,8 @@ def solve_window(pred: Predictor, qp, cfg: NmpfpConfig, x0: np.ndarray, uc0_V: f
     -------
     WindowResult
     """
-    if hasattr(qp, "shift"):
-        qp.shift(cfg.n_apply)     # the back end's warm start follows the window (DaqpQP)
+    if hasattr(qp, "reset"):
+        qp.reset()       # a back end's warm start (DaqpQP) lives within one window only
     z, J = best_start(pred, x0, uc0_V, R_mm, Pstar_mm, z_warm, uc_target_V, u_star_V,
                       cfg.tolerance_um2)
     J0 = J

@@ -369,7 +369,7 @@ def test_polish_never_raises_the_window_cost():
 # --------------------------------------------------------------------------- DAQP warm start
 @pytest.mark.parametrize("axis,k", [(0, 200), (1, 150), (2, 250)])
 def test_daqp_warm_start_finds_the_cold_optimum_and_reset_forgets_it(axis, k):
-    """The active-set guess (previous solve, shifted) changes where DAQP starts, not where
+    """The active-set guess (the previous SCP iteration's) changes where DAQP starts, not where
     it ends: a warm solve equals the cold one to rounding, from a right or a wrong guess
     (a wrong active set would move steps by O(1))."""
     z = np.random.default_rng(k).uniform(-0.3, 0.3, CFG.n_c)
@@ -383,8 +383,6 @@ def test_daqp_warm_start_finds_the_cold_optimum_and_reset_forgets_it(axis, k):
     again, _ = qp.solve(E, G, lo, hi)                    # right guess
     # to rounding: H is conditioned ~1e8 (λ = 1e-4), the free steps carry ~1e-7
     np.testing.assert_allclose(again, cold, rtol=0, atol=1e-6)
-    qp.shift(CFG.n_apply)                                # the next window's guess: shifted
-    np.testing.assert_array_equal(qp._sense[-CFG.n_apply:], 0)
     other, _ = qp.solve(-E, G, lo, hi)                   # a wrong guess for this problem
     ref, _ = DaqpQP(CFG.n_p, CFG.n_c, CFG.prox_weight).solve(-E, G, lo, hi)
     np.testing.assert_allclose(other, ref, rtol=0, atol=1e-6)
