@@ -276,20 +276,19 @@ def test_nmpfp_with_identified_file_does_as_well_as_with_the_true_file(chain, ci
     assert np.all(red >= 0.5), red
 
 
-@pytest.mark.xfail(strict=True, reason="since the rest weight (default): with the Stribeck-"
-                   "identified file, Clarabel's u_c puts the true model's Z into a growing "
-                   "stick-slip cycle after its reversal (+-30 um, ~50 ms period, from sample "
-                   "5110; Z 33.7 of 77.3 um, -56 %; was -78 %). PIQP's u_c from the same file, "
-                   "equal to the eye, does not (Z 17.0 um): a knife edge of the low-speed "
-                   "Stribeck slope with the PI, not of the rest weight")
 def test_nmpfp_with_identified_file_reduces_circle_error_on_the_exact_model(chain, circle,
                                                                             nmpfp):
     # without the CNC's sensors and DAC (the model's own loop) the identified file meets
-    # the target: Z -78 % (the true file: -91 %, the knife edge of NMPFP_GAP again)
+    # the target (the true file: Z -91 %, the knife edge of NMPFP_GAP again). Under
+    # Clarabel (the default until DAQP) the Stribeck-identified file's u_c put the true
+    # model's Z into a stick-slip cycle after its reversal (Z -56 %); DAQP's exact steps,
+    # like PIQP's, do not (Z 77.3 -> 17.0 µm, -78 %; LuGre-identified 7.2 µm).
     models = machine_models(chain["true"])
     for kind in PLANTS:
         none = np.abs(simulate(circle, models).error_um).max(axis=0)
         comp = np.abs(simulate(circle, models, nmpfp[kind]).error_um).max(axis=0)
+        print(f"{kind}-identified file on the exact model: none {np.round(none, 1)} -> "
+              f"{np.round(comp, 1)} um")
         assert np.all(comp <= 0.4 * none), (kind, none, comp)
 
 
