@@ -311,7 +311,9 @@ class LineReader:
 
 def _unary(fn: str, x: float, error) -> float:
     if fn == "ABS":
-        return abs(x)
+        # LinuxCNC's execute_unary negates only x < 0, so -0 stays -0 (and ATAN of it keeps
+        # its sign: rs274 gives ATAN[ABS[-0]]/[-1] = -180)
+        return -x if x < 0.0 else x
     if fn in ("ACOS", "ASIN"):
         if not -1.0 <= x <= 1.0:
             raise error(f"{fn}[{x:g}]: the argument must be in -1..1")
