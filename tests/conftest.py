@@ -1,4 +1,19 @@
-"""Shared fixtures."""
+"""Shared fixtures, and how the suite is spread over pytest-xdist workers.
+
+The README runs the suite with ``-n logical`` and pyproject's ``--dist loadgroup``: each
+test goes to whichever worker is free, except that the tests of one ``xdist_group`` run in
+one worker, one after the other, as one unit. Two groups are made here:
+
+- ``hal``: every test whose id names ``linuxcnc`` or ``halrun`` (the tests COMMON's
+  ``-k "not linuxcnc and not halrun"`` keeps off a machine without HAL). HAL has one
+  shared-memory segment per machine; :data:`postproc.linuxcnc.run.LOCK_PATH` keeps two
+  runs apart anyway, but a worker waiting on the lock would idle, so they share a worker.
+- a module with an expensive module-scoped fixture marks itself ``xdist_group`` so the
+  fixture is built once, not once per worker (tests/identify/test_identify_roundtrip.py).
+
+Within a worker the ``slow`` tests go first: a long test started last would run alone at
+the end while the other worker is idle.
+"""
 
 from pathlib import Path
 
@@ -42,3 +57,23 @@ def part(tmp_path) -> Path:
     p = tmp_path / "part.nc"
     p.write_text(SHORT_PART)
     return p
+
+
+#: Words of a test id that put it in the ``hal`` group (see the module docstring).
+HAL_WORDS = ("linuxcnc", "halrun")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if any(w in item.nodeid.lower() for w in HAL_WORDS):
+            # xdist joins all of an item's group names into one: a second group would make
+            # a group of its own beside "hal"
+            others = {str(m.args[0] if m.args else m.kwargs.get("name"))
+                      for m in item.iter_markers("xdist_group")} - {"hal"}
+            if others:
+                raise pytest.UsageError(f"{item.nodeid}: a HAL test belongs to the xdist "
+                                        f"group 'hal' only, not also {sorted(others)}")
+            item.add_marker(pytest.mark.xdist_group("hal"))
+    if hasattr(config, "workerinput"):
+        # only in an xdist worker: run alone, module fixtures stay with their module's order
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
