@@ -41,8 +41,10 @@ from postproc.drive.model import machine_models, simulate
 from postproc.plant.simulator import simulate as run_cnc
 from postproc.reference_io import read_reference_csv
 
-#: The module builds the whole identification chain on the virtual CNC once (about a minute).
-pytestmark = pytest.mark.slow
+#: The module builds the whole identification chain on the virtual CNC once (about a minute)
+#: and five NMPFP runs of the circle on its module fixtures: under pytest-xdist its tests
+#: stay in one worker, so that is done once, not once per worker.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("identify_roundtrip")]
 
 # true machine = mill.yaml with these factors (friction levels of both signs, Ω magnitudes)
 TRUE_FACTORS = {"J_kg_m2": 1.3, "B_kg_m2_per_s": 0.75, "ds": 1.15, "dc": 1.1,
