@@ -33,7 +33,9 @@ from postproc.linuxcnc import sim
 from postproc.config import Machine
 
 DRIVER_NAME = "postproc-linuxcnc-driver"
-LOCK_PATH = Path(tempfile.gettempdir()) / "postproc-linuxcnc.lock"
+#: One path for the whole machine, as HAL's segment is: not under $TMPDIR, which differs
+#: between users and sessions (and the tests' subprocesses drop it).
+LOCK_PATH = Path("/tmp/postproc-linuxcnc.lock")
 #: The one Python with LinuxCNC's modules (Debian's linuxcnc-uspace installs them there).
 SYSTEM_PYTHON = "/usr/bin/python3"
 
