@@ -256,7 +256,8 @@ def test_compiled_kernels_are_cached_per_version_of_the_drive_sources(tmp_path):
     for kernel in (drive_step._simulate_fast, kernels._rollout_fast,
                    kernels._inverse_candidate_fast):
         cache_path = Path(kernel._cache._cache_path)
-        assert cache_path.is_relative_to(_numba.kernel_cache_dir()), cache_path
+        own_file = Path(kernel.py_func.__code__.co_filename)
+        assert cache_path.is_relative_to(_numba.kernel_cache_dir(own_file)), cache_path
     a, b = tmp_path / "friction.py", tmp_path / "step.py"
     a.write_text("x = 1\n")
     b.write_text("y = 2\n")
