@@ -379,10 +379,25 @@ def _controller_output(s: Section) -> ControllerOutput:
         value = s.raw(key)
         if not isinstance(value, dict):
             raise MachineFileError("writer options must be a mapping", s.file, s.key(key), value)
-        # Writer-specific keys are validated by the writer itself, against its own schema.
+        # Writer-specific keys are validated by the writer itself, against its own schema;
+        # a file the options name (the LinuxCNC INI) is resolved and checked here, at load.
         options[key] = dict(value)
+        if key == "linuxcnc" and "ini" in value:
+            options[key]["ini"] = _existing_file(s, f"{key}.ini", value["ini"])
     s.finish()
     return ControllerOutput(writers=tuple(writers), options=options)
+
+
+def _existing_file(s: Section, key: str, value: Any) -> str:
+    """A path in the machine file, absolute against the machine file's folder; must exist."""
+    if not isinstance(value, str) or not value.strip():
+        raise MachineFileError("must be a file path", s.file, s.key(key), value)
+    path = Path(value).expanduser()
+    if not path.is_absolute() and s.file and s.file != "<machine>":
+        path = Path(s.file).resolve().parent / path
+    if not path.is_file():
+        raise MachineFileError(f"no such file ({path})", s.file, s.key(key), value)
+    return str(path)
 
 
 def _gcode(s: Section) -> GCodeConfig:
@@ -392,7 +407,7 @@ def _gcode(s: Section) -> GCodeConfig:
 
 
 # --------------------------------------------------------------------------- loading
-def parse_machine(data: Any, file: str = "<machine>") -> Machine:
+def parse_machine(data: Any, file: str = "<machine>", *, check_loops: bool = True) -> Machine:
     """Validate a machine description already read from YAML.
 
     Parameters
@@ -401,6 +416,10 @@ def parse_machine(data: Any, file: str = "<machine>") -> Machine:
         The parsed YAML document.
     file : str
         Name used in error messages.
+    check_loops : bool
+        Run the closed-loop stability check (:mod:`postproc.config.stability`, it builds the
+        drive model: numba and scipy). Only a command that never steps the drive may skip
+        it (``postproc moves`` reads the set-up only).
 
     Returns
     -------
@@ -420,26 +439,30 @@ def parse_machine(data: Any, file: str = "<machine>") -> Machine:
     for axis_name in AXIS_NAMES:
         axes.append(_axis(axis_name, axes_s.section(axis_name)))
     axes_s.finish()
-    check_machine_loops(tuple(axes), ts, file)
+    if check_loops:
+        check_machine_loops(tuple(axes), ts, file)
     nmpfp = _nmpfp(top.section("nmpfp"))
     setup = _setup(top.section("setup", {}))
     controller = _controller_output(top.section("controller", {}))
     gcode = _gcode(top.section("gcode", {}))
     plant = parse_plant(top.raw("plant"), file) if top.has("plant") else NOMINAL
-    check_plant_loops(plant, tuple(axes), ts, file)
+    if check_loops:
+        check_plant_loops(plant, tuple(axes), ts, file)
     top.finish()
     return Machine(name=name, source=file, sample_period_s=ts, axes=tuple(axes), motion=motion,
                    nmpfp=nmpfp, setup=setup, controller=controller, gcode=gcode, plant=plant,
                    raw=data)
 
 
-def load_machine(path: str | Path) -> Machine:
+def load_machine(path: str | Path, *, check_loops: bool = True) -> Machine:
     """Read and validate a machine file.
 
     Parameters
     ----------
     path : str or Path
         The YAML file.
+    check_loops : bool
+        See :func:`parse_machine`.
 
     Returns
     -------
@@ -451,7 +474,7 @@ def load_machine(path: str | Path) -> Machine:
         If the file is missing, is not YAML, or fails validation.
     """
     path = Path(path)
-    return parse_machine(read_yaml(path, "machine file"), str(path))
+    return parse_machine(read_yaml(path, "machine file"), str(path), check_loops=check_loops)
 
 
 def scaled_machine(machine: Machine, factors: dict[str, float], name: str) -> Machine:

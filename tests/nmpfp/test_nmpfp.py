@@ -364,3 +364,53 @@ def test_polish_never_raises_the_window_cost():
         assert b.cost_um2 <= a.cost_um2 and np.all(np.abs(b.z) <= 1.0)
         gained += b.cost_um2 < a.cost_um2
     assert gained >= 1
+
+
+# --------------------------------------------------------------------------- DAQP warm start
+@pytest.mark.parametrize("axis,k", [(0, 200), (1, 150), (2, 250)])
+def test_daqp_warm_start_finds_the_cold_optimum_and_reset_forgets_it(axis, k):
+    """The active-set guess (previous solve, shifted) changes where DAQP starts, not where
+    it ends: a warm solve equals the cold one to rounding, from a right or a wrong guess
+    (a wrong active set would move steps by O(1))."""
+    z = np.random.default_rng(k).uniform(-0.3, 0.3, CFG.n_c)
+    E, G, dd, pred = _linearisation(axis, k, z)
+    lo, hi = np.maximum(-1.0, z - 2.0) - z, np.minimum(1.0, z + 2.0) - z
+    cold, ok = DaqpQP(CFG.n_p, CFG.n_c, CFG.prox_weight).solve(E, G, lo, hi)
+    assert ok
+    qp = DaqpQP(CFG.n_p, CFG.n_c, CFG.prox_weight)
+    qp.solve(E, G, lo, hi)
+    assert qp._sense.any()                               # it remembers the active bounds
+    again, _ = qp.solve(E, G, lo, hi)                    # right guess
+    # to rounding: H is conditioned ~1e8 (λ = 1e-4), the free steps carry ~1e-7
+    np.testing.assert_allclose(again, cold, rtol=0, atol=1e-6)
+    qp.shift(CFG.n_apply)                                # the next window's guess: shifted
+    np.testing.assert_array_equal(qp._sense[-CFG.n_apply:], 0)
+    other, _ = qp.solve(-E, G, lo, hi)                   # a wrong guess for this problem
+    ref, _ = DaqpQP(CFG.n_p, CFG.n_c, CFG.prox_weight).solve(-E, G, lo, hi)
+    np.testing.assert_allclose(other, ref, rtol=0, atol=1e-6)
+    assert np.abs(G @ (other - ref)).max() <= 1e-4                  # µm
+    qp.reset()
+    assert not qp._sense.any()
+
+
+def test_target_offset_moves_the_cost_target_and_zero_changes_nothing():
+    """o = 0 is eq. (14) bit for bit; o = P_plant − P_model of a run (a plant with 30 %
+    more friction than the model) makes the next run on that plant track better."""
+    ref = short_reference()
+    a = compensate(ref, MACHINE, solver="piqp")
+    b = compensate(ref, MACHINE, solver="piqp", target_offset_mm=np.zeros((len(ref), 3)))
+    np.testing.assert_array_equal(a.u_c_V, b.u_c_V)
+    plant = [dataclasses.replace(m, friction=m.friction.scaled(1.3, False)) for m in MODELS]
+    R = ref.position_mm
+    o = np.column_stack([simulate_axis(p, R[:, j], a.u_c_V[:, j]).position_mm
+                         - simulate_axis(m, R[:, j], a.u_c_V[:, j]).position_mm
+                         for j, (p, m) in enumerate(zip(plant, MODELS))])
+    c = compensate(ref, MACHINE, solver="piqp", target_offset_mm=o)
+    before = np.array([np.abs(R[:, j] - simulate_axis(p, R[:, j], a.u_c_V[:, j]).position_mm).max()
+                       for j, p in enumerate(plant)])
+    after = np.array([np.abs(R[:, j] - simulate_axis(p, R[:, j], c.u_c_V[:, j]).position_mm).max()
+                      for j, p in enumerate(plant)])
+    assert np.all(after < 0.8 * before), (before, after)
+    assert np.abs(np.diff(c.u_c_V, axis=0)).max() <= CFG.du_max_V + 1e-9
+    with pytest.raises(ValueError, match="target_offset_mm"):
+        compensate(ref, MACHINE, target_offset_mm=np.zeros((3, 3)))
