@@ -15,11 +15,19 @@ Within a worker the ``slow`` tests go first: a long test started last would run 
 the end while the other worker is idle.
 """
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from postproc.config import load_machine
+
+# Property tests draw the same examples on every run: CI must not turn red on a new random
+# draw. What a draw finds while developing (HYPOTHESIS_PROFILE=explore) becomes a case of its own.
+settings.register_profile("ci", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOT = Path(__file__).resolve().parents[1]
 
