@@ -136,11 +136,10 @@ def test_nmpfp_row_on_the_strict_plant(strict_circle):
     assert m["nmpfp"]["contour"]["max_um"] <= 0.5 * m["none"]["contour"]["max_um"]
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (issue 6): on the strict plant NMPFP's max "
-                   "error (8.2 / 9.6 / 12.6 um) is above lfc's X / Y (7.8 / 8.9) and tefc's Z "
-                   "(10.0). The residual is the pre-sliding that NMPFP's rigid stick does not "
-                   "model: with exact friction levels (plants/lugre_exact_levels.yaml) NMPFP "
-                   "is 6.8 / 5.7 / 10.9 against lfc 4.1 / 5.0 / 9.3")
+@pytest.mark.xfail(strict=True, reason="known gap (issues 6, 14): on the strict plant lfc and "
+                   "tefc still beat NMPFP on some axes of the circle; the residual is the "
+                   "pre-sliding NMPFP's rigid stick does not model (figures: "
+                   "benchmarks/robustness.py and the issue notes)")
 def test_nmpfp_beats_every_baseline_on_the_strict_plant(strict_circle):
     m = strict_circle
     for a in "XYZ":
