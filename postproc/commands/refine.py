@@ -94,16 +94,13 @@ def run_refine(args: argparse.Namespace) -> str:
     import numpy as np
 
     from postproc.canon import Reference
-    from postproc.commands.run import job_options
+    from postproc.commands.run import job_options, write_job_outputs
     from postproc.config import AXIS_NAMES, load_machine
-    from postproc.evaluate.figures import plot_report
-    from postproc.evaluate.files import report_producer
-    from postproc.evaluate.format import format_report
     from postproc.evaluate.report import MethodErrors, job_report
     from postproc.evaluate.spread import machine_spread
     from postproc.identify.log import read_run_log
     from postproc.job import program_reference
-    from postproc.outputs import check_writers, write_outputs
+    from postproc.outputs import check_writers
     from postproc.progress import Progress, warn
     from postproc.refine.align import CMD_TOLERANCE_MM, align_run
     from postproc.refine.learn import DEFAULT_GAIN, refine
@@ -184,19 +181,9 @@ def run_refine(args: argparse.Namespace) -> str:
                                      "spread": round(time.perf_counter() - t0 - t_read
                                                      - t_learn, 3)})
 
-    def figure(folder: Path) -> list[Path]:
-        plot_report(comp, folder / f"{stem}.report.png")
-        return [folder / f"{stem}.report.png"]
-
-    written = write_outputs(comp, machine, writers, out_dir, stem, args.program,
-                            extra=[report_producer(report, f"{stem}.report",
-                                                   None if args.no_plot else figure)],
-                            inputs=[args.machine, *args.log])
-    if args.quiet:
-        return ""
-    total = dict(report.compute_time_s, total=round(time.perf_counter() - t0, 3))
-    return (format_report(replace(report, compute_time_s=total), "text")
-            + "".join(f"wrote {p}\n" for p in written))
+    return write_job_outputs(comp, machine, writers, out_dir, args.program, report,
+                             inputs=[args.machine, *args.log], no_plot=args.no_plot,
+                             quiet=args.quiet, t0=t0)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -73,14 +73,11 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     from dataclasses import replace
 
     from postproc.config import load_machine
-    from postproc.evaluate.figures import plot_report
-    from postproc.evaluate.files import report_producer
-    from postproc.evaluate.format import format_report
     from postproc.evaluate.report import job_report
     from postproc.evaluate.spread import machine_spread, spread_baseline
     from postproc.job import program_reference
     from postproc.nmpfp.compensate import compensate
-    from postproc.outputs import check_writers, write_outputs
+    from postproc.outputs import check_writers
     from postproc.progress import Progress, warn
 
     t0 = time.perf_counter()
@@ -115,12 +112,32 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress)
     t_nmpfp = time.perf_counter() - t0 - t_plan
     spread = machine_spread(comp, machine, executor, baseline)
-    stem = program_path.stem
     report = replace(job_report(comp, machine, program_path, spread),
                      compute_time_s={"front_end_and_planner": round(t_plan, 3),
                                      "nmpfp": round(t_nmpfp, 3),
                                      "spread": round(time.perf_counter() - t0 - t_plan
                                                      - t_nmpfp, 3)})
+
+    return write_job_outputs(comp, machine, writers, out_dir, program_path, report,
+                             inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0)
+
+
+def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path, report, *,
+                      inputs: list, no_plot: bool, quiet: bool, t0: float) -> str:
+    """Write the writers' files, the report and its figure as one set; the summary text.
+
+    The one way the main job and ``refine`` write their outputs (``outputs.write_outputs``
+    with the report's producer); ``t0`` is the command's start (``time.perf_counter()``)
+    for the total time in the summary; ``inputs`` are refused as output paths.
+    """
+    from dataclasses import replace
+
+    from postproc.evaluate.figures import plot_report
+    from postproc.evaluate.files import report_producer
+    from postproc.evaluate.format import format_report
+    from postproc.outputs import write_outputs
+
+    stem = program_path.stem
 
     def figure(folder: Path) -> list[Path]:
         plot_report(comp, folder / f"{stem}.report.png")
@@ -129,7 +146,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     written = write_outputs(comp, machine, writers, out_dir, stem, program_path,
                             extra=[report_producer(report, f"{stem}.report",
                                                    None if no_plot else figure)],
-                            inputs=[machine_path])
+                            inputs=inputs)
     if quiet:
         return ""
     total = dict(report.compute_time_s, total=round(time.perf_counter() - t0, 3))
