@@ -50,6 +50,7 @@ import math
 
 import numpy as np
 
+from postproc.drive._numba import compiled, jitable
 from postproc.drive.friction import stribeck_level, stribeck_scalar
 from postproc.drive.step import control, integrator
 
@@ -58,6 +59,7 @@ LUGRE = 1
 MAXWELL_SLIP = 2
 
 
+@jitable
 def _slip_level(w: float, direction: float, fp) -> float:
     """g(ω) of eq. (7) for an element pushed in ``direction``; the static level at ω = 0."""
     if w != 0.0:
@@ -65,29 +67,31 @@ def _slip_level(w: float, direction: float, fp) -> float:
     return fp[0] if direction >= 0.0 else -fp[1]
 
 
-def maxwell_slip_substep(w: float, z: tuple, applied: float, h: float, J: float, Bv: float,
-                         K: float, fric: tuple) -> tuple[float, tuple, float]:
+@jitable
+def maxwell_slip_substep(w: float, z, z_out, applied: float, h: float, J: float, Bv: float,
+                         K: float, fp, ks, al, s1: float, s2: float) -> tuple[float, float]:
     """One backward-Euler sub-step of the rigid body (1) with Maxwell-slip friction.
 
     Parameters
     ----------
     w : float
         ω (rad/s) at the start of the sub-step.
-    z : tuple of float
+    z : (n,) sequence of float
         Element deflections z_i (rad of screw angle).
+    z_out : (n,) mutable sequence of float
+        Receives z' (may be ``z`` itself: element i is read before it is written).
     applied : float
         u_a − load (V), held.
     h, J, Bv, K : float
         Sub-step (s), inertia, viscous damping, K_a K_t.
-    fric : tuple
-        ``(fp, stiffness, weight, sigma1, sigma2)``.
+    fp, ks, al, s1, s2
+        Stribeck tuple of eq. (7), element stiffnesses (V/rad) and weights, σ1, σ2.
 
     Returns
     -------
-    (ω', z', d)
-        Speed, deflections and friction d (V) at the end of the sub-step.
+    (ω', d)
+        Speed and friction d (V) at the end of the sub-step.
     """
-    fp, ks, al, s1, s2 = fric
     n = len(ks)
     w_new = w
     for _pass in range(3):
@@ -104,7 +108,6 @@ def maxwell_slip_substep(w: float, z: tuple, applied: float, h: float, J: float,
                 c0 += lim if f > 0.0 else -lim
         w_new = (J * w + h * K * (applied - c0)) / (J + h * Bv + h * K * c1)
     d = s2 * w_new
-    z_new = []
     for i in range(n):
         trial = z[i] + h * w_new
         lim = al[i] * _slip_level(w_new, trial, fp) / ks[i]
@@ -115,9 +118,81 @@ def maxwell_slip_substep(w: float, z: tuple, applied: float, h: float, J: float,
         else:
             zi = trial
             d += s1 * al[i] * w_new
-        z_new.append(zi)
+        z_out[i] = zi
         d += ks[i] * zi
-    return w_new, tuple(z_new), d
+    return w_new, d
+
+
+@jitable
+def lugre_substep(w: float, z: float, applied: float, h: float, J: float, Bv: float,
+                  K: float, fp, s0: float, s1: float, s2: float) -> tuple[float, float, float]:
+    """One backward-Euler sub-step of the rigid body (1) with LuGre friction: (ω', z', d)."""
+    # a = σ0|ω|/g(ω) at the new speed (two passes: predict ω', then solve with a(ω')),
+    # and z' = (z + hω')/(1 + h a(ω')) with the final ω', a mediant of z and
+    # g(ω')/σ0: the bristle stays within the static level as in the exact flow
+    w_new = w
+    c = 1.0
+    for _pass in range(2):
+        if w_new != 0.0:
+            g = stribeck_level(w_new, fp)
+            a = s0 * abs(w_new) / (g if g > 1e-12 else 1e-12)
+        else:
+            a = 0.0
+        c = 1.0 / (1.0 + h * a)
+        w_new = ((J * w + h * K * (applied - c * z * (s0 - s1 * a)))
+                 / (J + h * Bv + h * K * (s0 * c * h + s1 * c + s2)))
+    if w_new != 0.0:
+        g = stribeck_level(w_new, fp)
+        c = 1.0 / (1.0 + h * s0 * abs(w_new) / (g if g > 1e-12 else 1e-12))
+    z_new = c * (z + h * w_new)
+    d = s0 * z_new + s1 * (z_new - z) / h + s2 * w_new
+    return w_new, z_new, d
+
+
+@jitable
+def _period(P, w, z, xt, ua, dl, ua_prev, n_delay, mech, fp, s0, s1, s2, ks, al):
+    """One control period of one axis; z is a mutable sequence updated in place (the
+    element deflections for Maxwell-slip, [z] for LuGre, unused for Stribeck).
+    Returns (P_motor_mm, ω_rad_s, P_table_mm, d_V)."""
+    kind, n_sub, h, J, Bv, K, rg, ad00, ad01, ad11, bd0, bd1, half_b = mech
+    d = 0.0
+    applied = ua - dl
+    for i in range(n_sub):
+        if i < n_delay:
+            applied = ua_prev - dl
+        elif i == n_delay:
+            applied = ua - dl
+        if kind == STRIBECK:
+            d = stribeck_scalar(w, applied, fp)
+            v = applied - d
+            P, w = ad00 * P + ad01 * w + bd0 * v, ad11 * w + bd1 * v
+        elif kind == MAXWELL_SLIP:
+            w_new, d = maxwell_slip_substep(w, z, z, applied, h, J, Bv, K, fp, ks, al, s1, s2)
+            P = P + 0.5 * h * rg * (w + w_new)
+            w = w_new
+        else:
+            w_new, z0, d = lugre_substep(w, z[0], applied, h, J, Bv, K, fp, s0, s1, s2)
+            z[0] = z0
+            P = P + 0.5 * h * rg * (w + w_new)
+            w = w_new
+        if half_b > 0.0:
+            gap = P - xt
+            if gap > half_b:
+                xt = P - half_b
+            elif gap < -half_b:
+                xt = P + half_b
+        else:
+            xt = P
+    return P, w, xt, d
+
+
+def _friction_parts(mech: tuple, fric: tuple):
+    """(fp, σ0, σ1, σ2, stiffnesses, weights) of a fric tuple of :func:`advance`."""
+    if mech[0] == MAXWELL_SLIP:
+        fp, ks, al, s1, s2 = fric
+        return fp, 0.0, s1, s2, ks, al
+    fp, s0, s1, s2 = fric
+    return fp, s0, s1, s2, (), ()
 
 
 def advance(state: tuple[float, float, float, float], ua: float, dl: float,
@@ -148,55 +223,12 @@ def advance(state: tuple[float, float, float, float], ua: float, dl: float,
     (P_motor_mm, ω_rad_s, z_rad, P_table_mm, d_V)
         The state after the period and the friction of its last sub-step.
     """
-    kind, n_sub, h, J, Bv, K, rg, ad00, ad01, ad11, bd0, bd1, half_b = mech
-    fp, s0, s1, s2 = fric[0], fric[1], fric[-2], fric[-1]
+    fp, s0, s1, s2, ks, al = _friction_parts(mech, fric)
     P, w, z, xt = state
-    d = 0.0
-    applied = ua - dl
-    for i in range(n_sub):
-        if i < n_delay:
-            applied = ua_prev - dl
-        elif i == n_delay:
-            applied = ua - dl
-        if kind == STRIBECK:
-            d = stribeck_scalar(w, applied, fp)
-            v = applied - d
-            P, w = ad00 * P + ad01 * w + bd0 * v, ad11 * w + bd1 * v
-        elif kind == MAXWELL_SLIP:
-            w_new, z, d = maxwell_slip_substep(w, z, applied, h, J, Bv, K, fric)
-            P = P + 0.5 * h * rg * (w + w_new)
-            w = w_new
-        else:
-            # a = σ0|ω|/g(ω) at the new speed (two passes: predict ω', then solve with a(ω')),
-            # and z' = (z + hω')/(1 + h a(ω')) with the final ω', a mediant of z and
-            # g(ω')/σ0: the bristle stays within the static level as in the exact flow
-            w_new = w
-            for _pass in range(2):
-                if w_new != 0.0:
-                    g = stribeck_level(w_new, fp)
-                    a = s0 * abs(w_new) / (g if g > 1e-12 else 1e-12)
-                else:
-                    a = 0.0
-                c = 1.0 / (1.0 + h * a)
-                w_new = ((J * w + h * K * (applied - c * z * (s0 - s1 * a)))
-                         / (J + h * Bv + h * K * (s0 * c * h + s1 * c + s2)))
-            if w_new != 0.0:
-                g = stribeck_level(w_new, fp)
-                c = 1.0 / (1.0 + h * s0 * abs(w_new) / (g if g > 1e-12 else 1e-12))
-            z_new = c * (z + h * w_new)
-            d = s0 * z_new + s1 * (z_new - z) / h + s2 * w_new
-            z = z_new
-            P = P + 0.5 * h * rg * (w + w_new)
-            w = w_new
-        if half_b > 0.0:
-            gap = P - xt
-            if gap > half_b:
-                xt = P - half_b
-            elif gap < -half_b:
-                xt = P + half_b
-        else:
-            xt = P
-    return P, w, z, xt, d
+    slip = mech[0] == MAXWELL_SLIP
+    zs = list(z) if slip else [z]
+    P, w, xt, d = _period(P, w, zs, xt, ua, dl, ua_prev, n_delay, mech, fp, s0, s1, s2, ks, al)
+    return P, w, (tuple(zs) if slip else zs[0]), xt, d
 
 
 def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
@@ -284,3 +316,88 @@ def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
         # d recorded for the period just integrated (its last sub-step): friction at k
         d_o[k] = d
     return Pt_o, Pm_o, w_o, u_o, uc_o, ua_o, d_o, meas_o
+
+
+def _run_axis_impl(S, ts_rg, mech, fp, s0, s1, s2, ks, al, meas, R, uc_ff, dist, noise,
+                   P, w, z, xt, Pt_o, Pm_o, w_o, u_o, uc_o, ua_o, d_o, meas_o):
+    # run_axis without an online compensator, on flat arrays: the same statements in the
+    # same order (the Python loop is the reference, tests/plant/test_plant_kernels.py)
+    res, table_fb, vel_enc, lim, lsb, n_delay = meas
+    x_q = 0.0
+    x_r = R[0]
+    prev_enc = 0.0
+    have_enc = False
+    ua_prev = 0.0
+    for k in range(R.shape[0]):
+        r = R[k]
+        nk = noise[k]
+        pf = (xt if table_fb else P) + nk
+        if res > 0.0:
+            pf = math.floor(pf / res + 0.5) * res
+        if vel_enc:
+            pe = P + nk
+            if res > 0.0:
+                pe = math.floor(pe / res + 0.5) * res
+            wm = (pe - prev_enc) / ts_rg if have_enc else 0.0
+            prev_enc = pe
+            have_enc = True
+        else:
+            wm = w
+        u = control(S, pf, wm, x_q, x_r, r)
+        x_q = integrator(S, pf, wm, x_q, x_r, r)
+        x_r = r
+        c = uc_ff[k]
+        ua = u + c
+        if ua > lim:
+            ua = lim
+        elif ua < -lim:
+            ua = -lim
+        if lsb > 0.0:
+            ua = math.floor(ua / lsb + 0.5) * lsb
+        Pt_o[k] = xt
+        Pm_o[k] = P
+        w_o[k] = w
+        u_o[k] = u
+        uc_o[k] = c
+        ua_o[k] = ua
+        meas_o[k] = pf
+        P, w, xt, d = _period(P, w, z, xt, ua, dist[k], ua_prev, n_delay, mech, fp, s0, s1, s2,
+                              ks, al)
+        ua_prev = ua
+        d_o[k] = d
+
+
+_run_axis_fast = compiled(_run_axis_impl)
+
+
+def run_axis_compiled(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
+                      uc_ff: np.ndarray, dist: np.ndarray, noise: np.ndarray, online,
+                      state0: tuple[float, float, float, float]) -> tuple[np.ndarray, ...]:
+    """:func:`run_axis` compiled by numba, for runs without an online compensator.
+
+    Same parameters and results as :func:`run_axis` (``online`` must be None); the
+    per-period step is the same :func:`_period` with the drive's :func:`control`,
+    :func:`integrator` and :func:`stribeck_scalar` compiled in, and the outputs are
+    written into eight preallocated (N,) arrays.
+    """
+    if online is not None:
+        raise ValueError("run_axis_compiled has no online compensator: use run_axis")
+    n = R.shape[0]
+    out = tuple(np.empty(n) for _ in range(8))
+    if n == 0:
+        return out
+    S, ts_rg = ctrl
+    # fixed argument types: one compiled (and cached) specialisation for every plant
+    mech_f = (int(mech[0]), int(mech[1]), *(float(v) for v in mech[2:]))
+    fp, s0, s1, s2, ks, al = _friction_parts(mech, fric)
+    res, table_fb, vel_enc, lim, lsb, n_delay = meas
+    meas_f = (float(res), bool(table_fb), bool(vel_enc), float(lim), float(lsb), int(n_delay))
+    P, w, z, xt = state0
+    z_arr = (np.array(z, dtype=float) if mech_f[0] == MAXWELL_SLIP
+             else np.array([float(z)]))
+    arr = [np.ascontiguousarray(a, dtype=float) for a in (R, uc_ff, dist, noise)]
+    _run_axis_fast(tuple(tuple(float(v) for v in row) for row in S), float(ts_rg), mech_f,
+                   tuple(float(v) for v in fp), float(s0), float(s1), float(s2),
+                   np.array(ks, dtype=float), np.array(al, dtype=float), meas_f, *arr,
+                   float(P), float(w), z_arr, float(xt), *out)
+    return out

@@ -7,8 +7,9 @@
 
 The controller and the compensation run at the machine's period with a zero-order
 hold; the plant is integrated at ``plant.substeps`` sub-steps per period. The per-sample
-loop lives in :mod:`postproc.plant.kernels`; this module turns the typed machine and
-plant into its flat parameter tuples.
+loop lives in :mod:`postproc.plant.kernels` (compiled without an online compensator, the
+Python reference loop with one); this module turns the typed machine and plant into its
+flat parameter tuples.
 """
 
 from __future__ import annotations
@@ -168,9 +169,12 @@ def simulate(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
         r0 = float(R[0])
         z0 = ((0.0,) * len(pa.maxwell_slip.stiffness_V_per_rad)
               if pa.maxwell_slip is not None else 0.0)
-        res = kernels.run_axis(ctrl, mech, fric, meas, R, np.ascontiguousarray(uc[:, j]),
-                               disturbance_V(pa, reference.t_s), noise_mm(plant, j, n),
-                               None if online is None else online[j], (r0, 0.0, z0, r0))
+        comp = None if online is None else online[j]
+        # an online compensator is Python, stepped in the Python loop; else the compiled one
+        run = kernels.run_axis if comp is not None else kernels.run_axis_compiled
+        res = run(ctrl, mech, fric, meas, R, np.ascontiguousarray(uc[:, j]),
+                  disturbance_V(pa, reference.t_s), noise_mm(plant, j, n), comp,
+                  (r0, 0.0, z0, r0))
         for f, arr in zip(fields, res):
             out[f][:, j] = arr
     error_um = (reference.position_mm - out["position_mm"]) * 1e3
