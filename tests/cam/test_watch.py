@@ -75,7 +75,9 @@ def test_watch_processes_complete_programs_once_and_survives_bad_ones(tmp_path, 
         text = _wait_for(log, proc, "part.nc: done", 180)
 
         # A job interrupted by SIGTERM leaves nothing behind, and the watcher exits 0.
-        (folder / "part2.nc").write_text(short_part_text.replace("X10", "X8"))
+        # (four times the motion: its job must still be running 0.5 s after it starts)
+        (folder / "part2.nc").write_text(short_part_text.replace(
+            "G1 X10\nG1 Y5\nG1 X0 Y0\n", "G1 X8\nG1 Y5\nG1 X0 Y0\n" * 4))
         _wait_for(log, proc, "part2.nc: running", 30)
         time.sleep(0.5)
         proc.send_signal(signal.SIGTERM)
