@@ -287,3 +287,114 @@ def test_friction_scales_levels_validated():
     with pytest.raises(MachineFileError, match=r"nmpfp\.friction_scales_levels.*'all' or "
                                                r"'static'.*'coulomb'"):
         parse_machine(raw, "m.yaml")
+
+
+# --------------------------------------------------------------------------- start scenarios
+def test_start_scenarios_are_the_models_state_and_settled_held_levels():
+    from postproc.nmpfp.compensate import start_scenarios
+    cfg = dataclasses.replace(CFG3, start_scenarios=("model", 0.0, 0.5))
+    R = np.concatenate([np.zeros(10), np.linspace(0.0, -0.2, 50), np.full(400, -0.2)])
+    s = 300
+    x = np.array([[-0.2 + 1e-3 * i, 0.0, 0.3 + 0.1 * i, -0.2] for i in range(3)])
+    xs = start_scenarios(x, R, s, MODELS[0], cfg)
+    assert xs.shape == (9, 4)
+    np.testing.assert_array_equal(xs[:3], x)                       # "model": its own state
+    dc_neg = Predictor.from_model(MODELS[0], cfg).fps[:, 3]        # the last motion went −
+    assert np.all(dc_neg < 0)
+    for b, h in ((1, 0.0), (2, 0.5)):
+        blk = xs[3 * b:3 * b + 3]
+        np.testing.assert_array_equal(blk[:, [0, 1, 3]], [[-0.2, 0.0, -0.2]] * 3)
+        np.testing.assert_allclose(blk[:, 2], h * dc_neg)
+    # after a motion in + the held level is d_c+; without a "model" entry x is not needed
+    xs_up = start_scenarios(None, -R, s, MODELS[0], dataclasses.replace(cfg,
+                                                                        start_scenarios=(0.5,)))
+    np.testing.assert_allclose(xs_up[:, 2], 0.5 * Predictor.from_model(MODELS[0], cfg).fps[:, 2])
+
+
+@pytest.mark.parametrize("axis", [0, 2])
+def test_scenario_predictor_stacks_each_start_state(axis):
+    k = 250
+    x_a = window(axis, k)[0]
+    _, Rw, Ps = window(axis, k)
+    x_b = x_a.copy()
+    x_b[2] += 0.3                                   # the same drive, its integrator elsewhere
+    z = np.random.default_rng(axis).uniform(-1, 1, CFG1.n_c)
+    p1 = Predictor.from_model(MODELS[axis], CFG1)
+    p2 = p1.with_start_scenarios(2, nominal_scenario=1)
+    assert p2.n_models == 2 and p2.nominal == 1 and p1.with_start_scenarios(1) is p1
+    E2 = p2.errors(np.array([x_a, x_b]), 0.1, Rw, Ps, z)
+    for i, x in enumerate((x_a, x_b)):
+        np.testing.assert_allclose(E2[i * CFG1.n_p:(i + 1) * CFG1.n_p],
+                                   p1.errors(x, 0.1, Rw, Ps, z) / np.sqrt(2), rtol=1e-12,
+                                   atol=1e-12)
+    assert np.abs(E2[:CFG1.n_p] - E2[CFG1.n_p:]).max() > 1e-3
+
+
+@pytest.mark.parametrize("value, word", [([], "1 to 5"), (["model", "model"], "distinct"),
+                                         ([1.5], "list"), (["rest"], "list"), ("model", "list"),
+                                         ([True], "list")])
+def test_start_scenarios_validated(value, word):
+    raw = copy.deepcopy(MACHINE.raw)
+    raw["nmpfp"]["start_scenarios"] = value
+    with pytest.raises(MachineFileError, match=word) as info:
+        parse_machine(raw, "m.yaml")
+    assert "nmpfp.start_scenarios" in str(info.value)
+
+
+def test_start_scenarios_key_reads_model_and_numbers():
+    raw = copy.deepcopy(MACHINE.raw)
+    raw["nmpfp"]["start_scenarios"] = ["model", 0, 0.5]
+    assert parse_machine(raw, "m.yaml").nmpfp.start_scenarios == ("model", 0.0, 0.5)
+
+
+def _two_starts():
+    from postproc.canon import Reference
+    R = np.concatenate([reversal_mm(n_hold=400), reversal_mm(n_rest=0, amp_mm=-0.3)])
+    n = R.shape[0]
+    return R, Reference(t_s=np.arange(n) * 1e-3, position_mm=np.column_stack([R, R * 0.5, -R]),
+                        line=np.zeros(n, dtype=np.int64), sample_period_s=1e-3)
+
+
+@pytest.mark.slow
+def test_settled_scenarios_are_solved_ahead_and_model_ones_again():
+    """Settled start scenarios depend on the reference only: every chunk is solved once,
+    from them; with "model" among them every later chunk is solved again from the stack."""
+    from postproc.nmpfp.compensate import compensate, split_at_rests, start_scenarios
+    R, ref = _two_starts()
+    cfg = dataclasses.replace(MACHINE.nmpfp, start_scenarios=(0.0, 0.5))
+    mach = dataclasses.replace(MACHINE, nmpfp=cfg)
+    a = compensate(ref, mach, solver="piqp")
+    assert a.stats["chunks_resolved"] == 0
+    s = split_at_rests(R, cfg)[1][0]
+    for j, m in enumerate(MODELS):
+        xs = start_scenarios(None, ref.position_mm[:, j], s, m, cfg)
+        c = solve_chunk(m, cfg, ref.position_mm[s:, j].copy(), "piqp", j, s, True, xs)
+        np.testing.assert_array_equal(a.u_c_V[s:, j], c.u_c_V)
+        # the prediction takes the rest to end settled too: the chunk simulated from there
+        x_rest = np.array([R[s - 1] * (1, 0.5, -1)[j], 0.0, 0.0, R[s - 1] * (1, 0.5, -1)[j]])
+        P = simulate_axis(m, ref.position_mm[s:, j], a.u_c_V[s:, j], x0=x_rest).position_mm
+        np.testing.assert_allclose(a.error_comp_um[s:, j], (ref.position_mm[s:, j] - P) * 1e3)
+    import concurrent.futures as cf
+    with cf.ThreadPoolExecutor(max_workers=2) as ex:
+        np.testing.assert_array_equal(compensate(ref, mach, solver="piqp", executor=ex).u_c_V,
+                                      a.u_c_V)
+    # the held scenario changes the start: a plan from the settled rest alone differs
+    one = compensate(ref, dataclasses.replace(
+        MACHINE, nmpfp=dataclasses.replace(cfg, start_scenarios=(0.0,))), solver="piqp")
+    assert np.abs(one.u_c_V[s:] - a.u_c_V[s:]).max() > 1e-3
+    assert np.abs(np.diff(a.u_c_V, axis=0)).max() <= cfg.du_max_V + 1e-9
+    b = compensate(ref, dataclasses.replace(
+        MACHINE, nmpfp=dataclasses.replace(cfg, start_scenarios=("model", 0.0))), solver="piqp")
+    assert b.stats["chunks_resolved"] == 3
+
+
+def test_identical_scenarios_give_the_single_state_plan():
+    """Two copies of one start state average to that state's cost: the same plan."""
+    R, _ = _two_starts()
+    m = MODELS[0]
+    cfg = dataclasses.replace(CFG1, start_scenarios=(0.0, 0.5), rest_weight=1.0)
+    Rc = R[:700].copy()
+    x = np.array([[Rc[0], 0.0, 0.1, Rc[0]]])
+    one = solve_chunk(m, cfg, Rc, "piqp", 0, 0, True, x)
+    two = solve_chunk(m, cfg, Rc, "piqp", 0, 0, True, np.concatenate([x, x]))
+    np.testing.assert_allclose(two.u_c_V, one.u_c_V, atol=1e-6)
