@@ -269,6 +269,9 @@ def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
     dll = dist.tolist()
     nl = noise.tolist()
     P, w, z, xt = state0
+    fp, s0, s1, s2, ks, al = _friction_parts(mech, fric)
+    slip = mech[0] == MAXWELL_SLIP
+    zs = list(z) if slip else [z]          # updated in place by _period
     x_q = 0.0
     x_r = Rl[0]
     d = 0.0
@@ -311,7 +314,8 @@ def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
         uc_o[k] = c
         ua_o[k] = ua
         meas_o[k] = pf
-        P, w, z, xt, d = advance((P, w, z, xt), ua, dll[k], mech, fric, ua_prev, n_delay)
+        P, w, xt, d = _period(P, w, zs, xt, ua, dll[k], ua_prev, n_delay, mech, fp, s0, s1, s2,
+                              ks, al)
         ua_prev = ua
         # d recorded for the period just integrated (its last sub-step): friction at k
         d_o[k] = d
