@@ -231,6 +231,22 @@ def advance(state: tuple[float, float, float, float], ua: float, dl: float,
     return P, w, (tuple(zs) if slip else zs[0]), xt, d
 
 
+@jitable
+def _quantized(x: float, step: float) -> float:
+    """x rounded to the nearest multiple of ``step`` (0: ideal, unchanged)."""
+    return math.floor(x / step + 0.5) * step if step > 0.0 else x
+
+
+@jitable
+def _dac(ua: float, lim: float, lsb: float) -> float:
+    """What the amplifier gets: ``ua`` saturated at ±lim, then quantized to the DAC's lsb."""
+    if ua > lim:
+        ua = lim
+    elif ua < -lim:
+        ua = -lim
+    return _quantized(ua, lsb)
+
+
 def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
              uc_ff: np.ndarray, dist: np.ndarray, noise: np.ndarray, online,
              state0: tuple[float, float, float, float]) -> tuple[np.ndarray, ...]:
@@ -282,13 +298,9 @@ def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
         r = Rl[k]
         nk = nl[k]
         # what the board measures
-        pf = (xt if table_fb else P) + nk
-        if res > 0.0:
-            pf = math.floor(pf / res + 0.5) * res
+        pf = _quantized((xt if table_fb else P) + nk, res)
         if vel_enc:
-            pe = P + nk
-            if res > 0.0:
-                pe = math.floor(pe / res + 0.5) * res
+            pe = _quantized(P + nk, res)
             wm = 0.0 if prev_enc is None else (pe - prev_enc) / ts_rg
             prev_enc = pe
         else:
@@ -300,13 +312,7 @@ def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
         c = ucl[k]
         if step is not None:
             c += step(r, pf)
-        ua = u + c
-        if ua > lim:
-            ua = lim
-        elif ua < -lim:
-            ua = -lim
-        if lsb > 0.0:
-            ua = math.floor(ua / lsb + 0.5) * lsb
+        ua = _dac(u + c, lim, lsb)
         Pt_o[k] = xt
         Pm_o[k] = P
         w_o[k] = w
@@ -335,13 +341,9 @@ def _run_axis_impl(S, ts_rg, mech, fp, s0, s1, s2, ks, al, meas, R, uc_ff, dist,
     for k in range(R.shape[0]):
         r = R[k]
         nk = noise[k]
-        pf = (xt if table_fb else P) + nk
-        if res > 0.0:
-            pf = math.floor(pf / res + 0.5) * res
+        pf = _quantized((xt if table_fb else P) + nk, res)
         if vel_enc:
-            pe = P + nk
-            if res > 0.0:
-                pe = math.floor(pe / res + 0.5) * res
+            pe = _quantized(P + nk, res)
             wm = (pe - prev_enc) / ts_rg if have_enc else 0.0
             prev_enc = pe
             have_enc = True
@@ -351,13 +353,7 @@ def _run_axis_impl(S, ts_rg, mech, fp, s0, s1, s2, ks, al, meas, R, uc_ff, dist,
         x_q = integrator(S, pf, wm, x_q, x_r, r)
         x_r = r
         c = uc_ff[k]
-        ua = u + c
-        if ua > lim:
-            ua = lim
-        elif ua < -lim:
-            ua = -lim
-        if lsb > 0.0:
-            ua = math.floor(ua / lsb + 0.5) * lsb
+        ua = _dac(u + c, lim, lsb)
         Pt_o[k] = xt
         Pm_o[k] = P
         w_o[k] = w
