@@ -1,7 +1,7 @@
 """LinuxCNC output: the virtual CNC driven with LinuxCNC's recorded trajectory.
 
     PYTHONPATH=. python benchmarks/linuxcnc.py [--parts fan,pocket] [--plants nominal,lugre_strict]
-                                              [--jobs N] [--smoke]
+                                              [--jobs N] [--machine M] [--smoke]
 
 For each sample part: LinuxCNC's commanded trajectory (the controller run of the
 ``linuxcnc`` writer, from the cache or a headless run; needs LinuxCNC), NMPFP per gate
@@ -156,6 +156,8 @@ def main() -> None:
     ap.add_argument("--parts", default="fan,circle3d,pocket,butterfly")
     ap.add_argument("--plants", default="nominal,lugre_strict")
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--machine", type=Path, default=ROOT / "machines" / "mill.yaml",
+                    help="machine file (e.g. a copy with other nmpfp settings)")
     ap.add_argument("--smoke", action="store_true", help="no LinuxCNC, one short part")
     ap.add_argument("--refine", metavar="PART", help="the refine end-to-end on PART")
     ap.add_argument("--refine-plant", default="lugre_strict")
@@ -166,7 +168,7 @@ def main() -> None:
         return
     if args.smoke:
         args.parts, args.plants = "smoke", "nominal"
-    machine = load_machine(ROOT / "machines" / "mill.yaml")
+    machine = load_machine(args.machine)
     plants = {p: load_plant(ROOT / "machines" / "plants" / f"{p}.yaml")
               for p in args.plants.split(",")}
     print("| part | reference | plant | axis | none µm | nmpfp µm | reduction | "
