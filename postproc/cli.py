@@ -165,13 +165,16 @@ def _guarded(argv: Sequence[str] | None) -> int:
         Interrupted.raise_if_received()   # its exception was swallowed somewhere: still stop
         return code
     except KeyboardInterrupt:
-        end_line()
-        print("postproc: interrupted", file=sys.stderr)
-        return 130
+        return _stopped(signal.SIGINT)
     except Interrupted as exc:
-        end_line()
-        print(f"postproc: {exc} received: stopped; nothing half written is left", file=sys.stderr)
-        return exc.exit_code
+        return _stopped(exc.signum)
+    except Exception:
+        if not Interrupted.received:
+            raise
+        # a library turned the signal's exception into an error of its own (pybind11, in
+        # matplotlib's drawing, reports it as "incompatible function arguments"): the
+        # signal is what stopped the command, and the output set was cleaned up as for it
+        return _stopped(Interrupted.received[0])
     finally:
         with signals_held():     # a signal from here on meets the handler installed here
             for s, h in previous.items():
@@ -179,6 +182,17 @@ def _guarded(argv: Sequence[str] | None) -> int:
         Interrupted.received.clear()
         if not as_program:
             sys.unraisablehook = previous_hook
+
+
+def _stopped(signum: int) -> int:
+    """Say that a signal stopped the command; its exit code (130 Ctrl-C, 143 SIGTERM)."""
+    end_line()
+    if signum == signal.SIGINT:
+        print("postproc: interrupted", file=sys.stderr)
+    else:
+        print(f"postproc: {signal.Signals(signum).name} received: stopped; nothing half "
+              "written is left", file=sys.stderr)
+    return 128 + signum
 
 
 def _main(argv: Sequence[str] | None) -> int:

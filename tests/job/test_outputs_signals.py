@@ -138,3 +138,29 @@ def test_a_late_signal_exits_with_a_message_not_minus_2(root, setup, signum, cod
     assert proc.returncode == code, (proc.returncode, err)
     assert "after the command finished" in err and "Traceback" not in err, err
     assert _left(out) == SET
+
+
+@pytest.mark.parametrize("signum, code, said", [(signal.SIGTERM, 143, "SIGTERM received"),
+                                                (signal.SIGINT, 130, "interrupted")])
+def test_a_signal_a_library_turned_into_its_own_error_still_stops_cleanly(
+        monkeypatch, capsys, signum, code, said):
+    """pybind11 (matplotlib's drawing) reports a signal's exception raised in its argument
+    conversion as a TypeError; the command line must still stop as for the signal, with its
+    exit code and no traceback, and an error without a signal must still propagate."""
+    import postproc.cli as cli
+    from postproc.errors import Interrupted
+
+    def swallowed(argv):
+        Interrupted.received.append(signum)       # what the handler records
+        raise TypeError("affine_transform(): incompatible function arguments")
+
+    monkeypatch.setattr(cli, "_main", swallowed)
+    assert cli.main(["evaluate"]) == code
+    assert said in capsys.readouterr().err
+
+    def plain(argv):
+        raise TypeError("a bug of our own")
+
+    monkeypatch.setattr(cli, "_main", plain)
+    with pytest.raises(TypeError, match="a bug of our own"):
+        cli.main(["evaluate"])
