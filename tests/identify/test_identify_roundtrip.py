@@ -220,13 +220,11 @@ def _reduction(circle, true, plant, u_c_V):
     return 1.0 - comp / none, none, comp
 
 
-# Measured (this test, default cost = eq. 14 + the rest weight): Stribeck CNC X / Y / Z
-# -85.0 / -76.6 / -56.4 % (Z 77.0 -> 33.6 um); LuGre CNC -80.3 / -86.6 / -69.2 %. Before
-# the rest weight the LuGre CNC's Z fell only -56 % too. On the Stribeck CNC the u_c holds
-# u_a at Z's static level d_s+ as the drive slows into its reversal (the stick band); a
-# 16-bit DAC step (0.3 mV) alone turns the true file's 6.8 um on the exact model into
-# 17 um. Robustness of NMPFP's solution at stiction, not identification error.
-NMPFP_GAP = ("default cost: on the Stribeck CNC Z falls only -56 % (77 -> 34 um) with the "
+# On the Stribeck CNC the u_c holds u_a at Z's static level d_s+ as the drive slows into
+# its reversal (the stick band), where one 16-bit DAC step decides stick or slip: the
+# robustness of NMPFP's solution at stiction, not an identification error (the true file
+# does no better). The figures are in the issue notes, not here, where they go stale.
+NMPFP_GAP = ("default cost: on the Stribeck CNC Z falls short of the target with the "
              "identified file and equally with the TRUE file: u_c balances u_a on Z's static "
              "level before its reversal, and the CNC's DAC step / encoder flip the stick "
              "decision; the break-away margin (next test) meets the target")
