@@ -48,6 +48,12 @@ MARGIN_PERIODS = 10
 CACHE_FORMAT = 2
 
 
+#: A segment's u_c ends this long before the gate drop its recording saw. Task times the
+#: settle dwell and M65 in user space: under load a replay's gate dropped up to 9 ms
+#: sooner, and a stream cut before its end row leaves rows the next segment would play first.
+END_MARGIN_S = 0.02
+
+
 @dataclass(frozen=True)
 class ControllerReference:
     """LinuxCNC's commanded trajectory of a program copy and its gate segments.
@@ -292,7 +298,12 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     R = ref.position_mm
     u_c = np.zeros((len(ref), 3))
     seg_stats = []
+    margin = int(round(END_MARGIN_S / ref.sample_period_s))
     for i, (a, b) in enumerate(cref.segments):
+        # u_c reaches 0 END_MARGIN_S before the recorded gate drop, where the drive is still
+        # (the settle dwell); the stream stops there (segments_uc), before an early M65
+        if b - a > 2 * margin and np.all(R[b - margin - 1:b] == R[b - 1]):
+            b = b - margin
         sub = Reference(t_s=ref.t_s[a:b] - ref.t_s[a], position_mm=ref.position_mm[a:b],
                         line=ref.line[a:b], sample_period_s=ref.sample_period_s,
                         source=ref.source)
@@ -308,8 +319,18 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
 
 
 def segments_uc(comp: Compensation, cref: ControllerReference) -> list[np.ndarray]:
-    """u_c of each stream segment, (b - a, 3) V, as the stream plays it."""
-    return [comp.u_c_V[a:b] for a, b in cref.segments]
+    """u_c of each stream segment, (L_i, 3) V, as the stream plays it.
+
+    Rows after a segment's last non-zero u_c are left out (L_i ≤ b - a): the end row's
+    zeros hold the bias there, and the stream stops itself before M65 drops the gate, so
+    a settle dwell that task ends a few ms early leaves no rows for the next segment.
+    """
+    out = []
+    for a, b in cref.segments:
+        uc = comp.u_c_V[a:b]
+        nz = np.flatnonzero(np.any(uc != 0.0, axis=1))
+        out.append(uc[:nz[-1] + 1] if len(nz) else uc[:0])
+    return out
 
 
 def _save(path: Path, rec: Recording) -> None:

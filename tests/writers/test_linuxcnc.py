@@ -422,10 +422,15 @@ def _streamed(work: Path, stem: str, cref) -> Compensation:
     rows = np.loadtxt(work / f"{stem}.stream", comments="#")
     uc = np.zeros((len(cref.reference), 3))
     i = 0
-    for a, b in cref.segments:
-        uc[a:b] = rows[i:i + b - a, :3]
-        assert rows[i + b - a, 3] == 1
-        i += b - a + 1
+    ends = np.flatnonzero(rows[:, 3] == 1)
+    assert len(ends) == len(cref.segments)
+    for (a, b), e in zip(cref.segments, ends):
+        # a segment's rows stop at its last non-zero u_c, before the gate drops (the end
+        # row's zeros hold the bias from there)
+        n = e - i
+        assert n <= b - a - lref.END_MARGIN_S / cref.reference.sample_period_s + 1e-9
+        uc[a:a + n] = rows[i:e, :3]
+        i = e + 1
     assert i == len(rows)
     return Compensation(cref.reference, uc, uc, uc)
 
