@@ -18,7 +18,8 @@ import numpy as np
 from postproc.canon import Reference
 from postproc.config import Machine, Plant
 from postproc.identify.log import IdentLog
-from postproc.plant.simulator import PlantResponse, simulate
+from postproc.plant.simulator import PlantResponse
+from postproc.refine.virtual import plant_log
 
 
 def drive_stand_in(log: IdentLog, machine: Machine, plant: Plant) -> tuple[IdentLog,
@@ -46,8 +47,5 @@ def drive_stand_in(log: IdentLog, machine: Machine, plant: Plant) -> tuple[Ident
     ref = Reference(t_s=log.t_s - log.t_s[0], position_mm=log.cmd_mm,
                     line=np.zeros(n, dtype=np.int64), sample_period_s=log.sample_period_s,
                     source=log.source)
-    r = simulate(ref, machine, plant, u_c_V=log.uc_V)
-    out = IdentLog(t_s=log.t_s, cmd_mm=log.cmd_mm, meas_mm=r.measured_mm, u_V=r.u_a_V,
-                   present=np.ones(3, dtype=bool), sample_period_s=log.sample_period_s,
-                   source=f"{log.source} (drive: the virtual CNC)", uc_V=log.uc_V)
-    return out, r
+    return plant_log(ref, machine, plant, log.uc_V, log.t_s,
+                     f"{log.source} (drive: the virtual CNC)")

@@ -20,6 +20,21 @@ from postproc.identify.log import IdentLog
 from postproc.plant.simulator import PlantResponse, simulate
 
 
+def plant_log(reference: Reference, machine: Machine, plant: Plant, u_c_V: np.ndarray,
+              t_s: np.ndarray, source: str) -> tuple[IdentLog, PlantResponse]:
+    """Play ``u_c_V`` (N, 3) V on the plant along ``reference`` and log it as a drive would.
+
+    The one place a virtual-CNC run becomes a run log: ``cmd_mm`` the reference, ``meas_mm``
+    the plant's measured position, ``u_V`` its DAC output u_a, ``uc_V`` the u_c applied,
+    stamped ``t_s`` (N,) s. Returns the log and the plant's response.
+    """
+    r = simulate(reference, machine, plant, u_c_V=u_c_V)
+    log = IdentLog(t_s=t_s, cmd_mm=reference.position_mm, meas_mm=r.measured_mm, u_V=r.u_a_V,
+                   present=np.ones(3, dtype=bool), sample_period_s=reference.sample_period_s,
+                   source=source, uc_V=r.u_c_V)
+    return log, r
+
+
 @dataclass(frozen=True)
 class VirtualRun:
     """A logged virtual-CNC run: the log, and what the log cannot see.
@@ -78,8 +93,5 @@ def run_table(reference: Reference, machine: Machine, plant: Plant, table_uc_V: 
     uc = np.column_stack([np.interp(x, k, table_uc_V[:, j], left=0.0, right=0.0)
                           for j in range(3)])
     p = plant if seed is None else replace(plant, seed=seed)
-    r: PlantResponse = simulate(ref, machine, p, u_c_V=uc)
-    log = IdentLog(t_s=t, cmd_mm=ext, meas_mm=r.measured_mm, u_V=r.u_a_V,
-                   present=np.ones(3, dtype=bool), sample_period_s=Ts, source=source,
-                   uc_V=r.u_c_V)
+    log, r = plant_log(ref, machine, p, uc, t, source)
     return VirtualRun(log=log, error_um=r.error_um[lead:lead + n].copy(), lead=lead)
