@@ -40,8 +40,12 @@ def test_two_processes_compiling_into_one_cache_at_once_then_a_third_loads_it(tm
     cache = tmp_path / "numba"
     at = time.time() + 4.0                   # both past their imports by then
     racing = [_result(p) for p in [_start(cache, at), _start(cache, at)]]
-    for r in racing:                         # the folder was empty: each compiled every kernel
-        assert all(hit == 0 and miss >= 1 for hit, miss in r["stats"].values()), r
+    for r in racing:                         # each got every kernel, compiled or loaded
+        assert all(hit + miss >= 1 for hit, miss in r["stats"].values()), r
+    # the race happened: some kernel was compiled by both into the empty folder at once (a
+    # racer that falls behind under load may load a later kernel the other just wrote)
+    s0, s1 = (r["stats"] for r in racing)
+    assert any(s0[k][1] >= 1 and s1[k][1] >= 1 for k in s0), racing
     later = _result(_start(cache, 0.0))
     # the third process found complete entries and compiled nothing
     assert all(hit >= 1 and miss == 0 for hit, miss in later["stats"].values()), later
