@@ -31,7 +31,7 @@ from postproc.config import Machine, Plant, PlantAxis
 from postproc.config.plant import LuGreParams
 from postproc.evaluate.metrics import AXES
 from postproc.evaluate.report import Spread, SpreadScenario
-from postproc.plant.simulator import simulate
+from postproc.plant.simulator import max_error_um
 
 #: (J scale, B scale, friction scale) of the corner scenarios (sign product +1).
 CORNERS = ((1.1, 1.1, 1.1), (1.1, 0.9, 0.9), (0.9, 1.1, 0.9), (0.9, 0.9, 1.1))
@@ -87,8 +87,9 @@ def _max_um(error_um: np.ndarray) -> dict[str, float]:
 
 def _scenario_max_um(reference, machine: Machine, plant: Plant,
                      u_c_V: np.ndarray | None) -> dict[str, float]:
-    """One simulation of the spread, reduced in the worker to its max |R − P| per axis."""
-    return _max_um(simulate(reference, machine, plant, u_c_V).error_um)
+    """One simulation of the spread, reduced in the worker to its max |R − P| per axis
+    (axis by axis: the run's full tables are never built)."""
+    return dict(zip(AXES, (float(v) for v in max_error_um(reference, machine, plant, u_c_V))))
 
 
 def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = None) -> list:

@@ -141,13 +141,52 @@ def simulate(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
     PlantResponse
     """
     n = len(reference)
+    out = {f: np.empty((n, 3)) for f in RESPONSE_FIELDS}
+    for j, res in axis_runs(reference, machine, plant, u_c_V, online):
+        for f, arr in zip(RESPONSE_FIELDS, res):
+            out[f][:, j] = arr
+        del res                         # before the next axis' outputs exist
+    error_um = (reference.position_mm - out["position_mm"]) * 1e3
+    return PlantResponse(error_um=error_um, **out)
+
+
+def max_error_um(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
+                 u_c_V: np.ndarray | None = None) -> np.ndarray:
+    """max |R − P| per axis of the run :func:`simulate` makes, (3,) µm.
+
+    The same run, axis after axis, each reduced as soon as it is done: only one axis'
+    (N,) outputs exist at a time, where :func:`simulate` keeps eight (N, 3) tables (a
+    one-hour program at 1 kHz: 0.1 GB instead of 0.7 GB).
+    """
+    out = np.empty(3)
+    for j, res in axis_runs(reference, machine, plant, u_c_V):
+        out[j] = np.max(np.abs((reference.position_mm[:, j] - res[0]) * 1e3))
+        del res
+    return out
+
+
+#: The per-axis outputs of :func:`axis_runs`, in order (fields of :class:`PlantResponse`).
+RESPONSE_FIELDS = ("position_mm", "motor_mm", "omega_rad_s", "u_V", "u_c_V", "u_a_V",
+                   "friction_V", "measured_mm")
+
+
+def axis_runs(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
+              u_c_V: np.ndarray | None = None,
+              online: Sequence[OnlineCompensator | None] | None = None):
+    """The virtual CNC's run, one axis at a time (the parameters of :func:`simulate`).
+
+    Yields
+    ------
+    (int, tuple of (N,) ndarray)
+        The axis index and its outputs in the order of :data:`RESPONSE_FIELDS`.
+    """
+    n = len(reference)
     Ts = machine.sample_period_s
     if abs(reference.sample_period_s - Ts) > 1e-12:
         raise ValueError(f"reference period {reference.sample_period_s} s differs from the "
                          f"machine's {Ts} s")
-    uc = np.zeros((n, 3)) if u_c_V is None else np.asarray(u_c_V, dtype=float)
-    if uc.shape != (n, 3):
-        raise ValueError(f"u_c_V has shape {uc.shape}, expected ({n}, 3)")
+    if u_c_V is not None and np.shape(u_c_V) != (n, 3):
+        raise ValueError(f"u_c_V has shape {np.shape(u_c_V)}, expected ({n}, 3)")
     h = Ts / plant.substeps
     n_delay = int(round(plant.output_delay_s / h))
     if plant.output_delay_s > Ts * (1 + 1e-9):
@@ -156,9 +195,6 @@ def simulate(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
     if plant.output_delay_s > 0 and n_delay == 0:
         raise MachineFileError(f"is below half a sub-step ({h:g} s): raise plant.substeps",
                                plant.source, "plant.output_delay_s", plant.output_delay_s)
-    fields = ("position_mm", "motor_mm", "omega_rad_s", "u_V", "u_c_V", "u_a_V", "friction_V",
-              "measured_mm")
-    out = {f: np.empty((n, 3)) for f in fields}
     for j, axis in enumerate(machine.axes):
         pa = plant.axes[j]
         ctrl, mech, fric = axis_tuples(axis, pa, Ts, plant.substeps)
@@ -170,12 +206,10 @@ def simulate(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
         z0 = ((0.0,) * len(pa.maxwell_slip.stiffness_V_per_rad)
               if pa.maxwell_slip is not None else 0.0)
         comp = None if online is None else online[j]
+        uc = (np.zeros(n) if u_c_V is None
+              else np.ascontiguousarray(np.asarray(u_c_V, dtype=float)[:, j]))
         # an online compensator is Python, stepped in the Python loop; else the compiled one
         run = kernels.run_axis if comp is not None else kernels.run_axis_compiled
-        res = run(ctrl, mech, fric, meas, R, np.ascontiguousarray(uc[:, j]),
-                  disturbance_V(pa, reference.t_s), noise_mm(plant, j, n), comp,
-                  (r0, 0.0, z0, r0))
-        for f, arr in zip(fields, res):
-            out[f][:, j] = arr
-    error_um = (reference.position_mm - out["position_mm"]) * 1e3
-    return PlantResponse(error_um=error_um, **out)
+        # not bound to a name here: this axis' outputs are gone before the next axis runs
+        yield j, run(ctrl, mech, fric, meas, R, uc, disturbance_V(pa, reference.t_s),
+                     noise_mm(plant, j, n), comp, (r0, 0.0, z0, r0))
