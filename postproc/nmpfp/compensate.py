@@ -527,10 +527,15 @@ def compensate(reference: Reference, machine: Machine, *,
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved
             own.shutdown(cancel_futures=True)
     wall = time.perf_counter() - t0
+    # what is left of the chunks is their statistics: their u_c is in u_c, and their
+    # references are R's (an hour at 1 kHz: 0.17 GB less during the simulations below)
+    futures = f = t = t2 = r = Rc = None
+    results = [replace(r, u_c_V=np.empty(0)) for r in results]
+    tasks = [t[:2] + (None,) + t[3:8] + (None,) for t in tasks]
     err_none = np.empty((n, 3))
     err_comp = np.empty((n, 3))
-    ed_none = np.empty((n, 3))
-    ed_comp = np.empty((n, 3))
+    ed_none = np.empty(3)               # max |P − P_ideal| per axis, µm
+    ed_comp = np.empty(3)
     for j, m in enumerate(models):
         xn = None if x0 is None else x0[j][Predictor.from_model(m, cfg).nominal]
         ideal = simulate_axis(m, R[:, j], friction=False).position_mm
@@ -551,8 +556,9 @@ def compensate(reference: Reference, machine: Machine, *,
             p1 = simulate_axis(m, R[:, j], u_c[:, j], x0=xn).position_mm
         err_none[:, j] = (R[:, j] - p0) * 1e3
         err_comp[:, j] = (R[:, j] - p1) * 1e3
-        ed_none[:, j] = (p0 - ideal) * 1e3
-        ed_comp[:, j] = (p1 - ideal) * 1e3
+        ed_none[j] = np.max(np.abs((p0 - ideal) * 1e3))
+        ed_comp[j] = np.max(np.abs((p1 - ideal) * 1e3))
+        del ideal, p0, p1
     if not np.all(np.isfinite(u_c)) or not np.all(np.isfinite(err_comp)):
         raise SolverError("NMPFP produced a non-finite compensation")  # never expected
     stats = _stats(results, models, wall, n, reference.sample_period_s, solver, err_none,
@@ -591,8 +597,8 @@ def _stats(results, models, wall, n, Ts, solver, err_none, err_comp, ed_none, ed
             "error_comp_max_um": float(np.abs(err_comp[:, j]).max()),
             "error_none_rms_um": float(np.sqrt(np.mean(err_none[:, j] ** 2))),
             "error_comp_rms_um": float(np.sqrt(np.mean(err_comp[:, j] ** 2))),
-            "friction_error_none_max_um": float(np.abs(ed_none[:, j]).max()),
-            "friction_error_comp_max_um": float(np.abs(ed_comp[:, j]).max()),
+            "friction_error_none_max_um": float(ed_none[j]),
+            "friction_error_comp_max_um": float(ed_comp[j]),
         }
     return {"method": "nmpfp-nlp" if solver == NLP_SOLVER else "nmpfp", "solver": solver,
             "n_p": cfg.n_p, "n_c": cfg.n_c, "n_apply": cfg.n_apply, "du_max_V": cfg.du_max_V,
