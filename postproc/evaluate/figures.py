@@ -129,6 +129,42 @@ def write_figures(out_dir: Path, stem: str, reference: Reference, runs: Mapping,
     return written
 
 
+#: Columns of the main job's figure over which a long series is drawn as its envelope: about
+#: two per pixel of its 9 inches at 110 dpi.
+ENVELOPE_BINS = 2000
+
+
+def envelope(t_s: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS):
+    """A series to draw, reduced to its min and max over ``bins`` equal runs of samples.
+
+    Drawn at a figure's resolution the envelope looks as the whole series does (every
+    extreme stays, at the start time of its run), and matplotlib holds O(bins) points
+    instead of copies of every sample (an hour at 1 kHz: 3.6 M points a curve).
+
+    Parameters
+    ----------
+    t_s, y : (N,) ndarray
+    bins : int
+
+    Returns
+    -------
+    (t_s, y) : (M,) ndarrays
+        The series itself when N <= 2·bins; else M = 2·bins + 1: per run its min then its
+        max at the run's first time, and the last sample.
+    """
+    n = y.shape[0]
+    if n <= 2 * bins:
+        return t_s, y
+    starts = np.linspace(0, n - 1, bins + 1).astype(np.int64)[:-1]
+    t_out = np.empty(2 * bins + 1)
+    y_out = np.empty(2 * bins + 1)
+    t_out[:-1] = np.repeat(t_s[starts], 2)
+    y_out[:-1:2] = np.minimum.reduceat(y, starts)
+    y_out[1:-1:2] = np.maximum.reduceat(y, starts)
+    t_out[-1], y_out[-1] = t_s[-1], y[-1]
+    return t_out, y_out
+
+
 def plot_report(comp, path: Path) -> None:
     """The main job's figure: predicted tracking error per axis with/without u_c, and u_c.
 
@@ -146,13 +182,14 @@ def plot_report(comp, path: Path) -> None:
     t = comp.reference.t_s
     fig, axs = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     for j, a in enumerate(AXES):
-        axs[j].plot(t, comp.error_none_um[:, j], lw=0.8, label=f"{_label('none')} (none)")
-        axs[j].plot(t, comp.error_comp_um[:, j], lw=0.8, label=_label("nmpfp"))
+        axs[j].plot(*envelope(t, comp.error_none_um[:, j]), lw=0.8,
+                    label=f"{_label('none')} (none)")
+        axs[j].plot(*envelope(t, comp.error_comp_um[:, j]), lw=0.8, label=_label("nmpfp"))
         axs[j].set_ylabel(f"{a} error (µm)")
         axs[j].grid(alpha=0.3)
     axs[0].legend(loc="upper right", fontsize=8)
     for j, a in enumerate(AXES):
-        axs[3].plot(t, comp.u_c_V[:, j], lw=0.8, label=a)
+        axs[3].plot(*envelope(t, comp.u_c_V[:, j]), lw=0.8, label=a)
     axs[3].set_ylabel("u_c (V)")
     axs[3].set_xlabel("t (s)")
     axs[3].legend(loc="upper right", fontsize=8)

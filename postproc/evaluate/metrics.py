@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 AXES = ("X", "Y", "Z")
 
 #: Points projected at a time by :func:`contour_error_mm` (bounds its memory).
-CHUNK_POINTS = 50_000
+CHUNK_POINTS = 10_000
 
 
 def contour_error_mm(path_mm: np.ndarray, points_mm: np.ndarray, k_nearest: int = 8) -> np.ndarray:
@@ -37,8 +37,10 @@ def contour_error_mm(path_mm: np.ndarray, points_mm: np.ndarray, k_nearest: int 
     """
     path = np.asarray(path_mm, dtype=float)
     pts = np.asarray(points_mm, dtype=float)
-    keep = np.ones(len(path), dtype=bool)
-    keep[1:] = np.any(np.diff(path, axis=0) != 0.0, axis=1)   # drop repeated points (holds)
+    keep = np.zeros(len(path), dtype=bool)
+    keep[0] = True
+    for j in range(path.shape[1]):             # drop repeated points (holds); per column, so
+        keep[1:] |= path[1:, j] != path[:-1, j]   # no (N, 3) temporary: N is 3.6 M an hour
     v = path[keep]
     if len(v) == 1:
         return np.linalg.norm(pts - v[0], axis=1)

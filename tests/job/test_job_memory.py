@@ -1,0 +1,92 @@
+"""What the main job keeps in memory grows with the program only where it must (issue 17).
+
+The peak of a long program used to be the spread's runs (eight (N, 3) tables each, where
+only a max per axis is wanted) and the report's figure (matplotlib's copies of every
+sample). These tests measure numpy's allocations with tracemalloc, which sees them.
+"""
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from postproc.canon import Compensation, Reference
+from postproc.config import load_plant
+from postproc.evaluate.figures import ENVELOPE_BINS, envelope, plot_report
+from postproc.plant.simulator import max_error_um, simulate
+
+TS = 0.001
+
+
+def _reference(n: int) -> Reference:
+    t = np.arange(n) * TS
+    s = 1.5 * (1.0 - np.cos(2 * np.pi * 1.6 * t))
+    pos = np.column_stack([s, -0.7 * s, 0.3 * np.sin(2 * np.pi * 2.3 * t)])
+    return Reference(t_s=t, position_mm=pos, line=np.zeros(n, dtype=np.int64),
+                     sample_period_s=TS, source="test")
+
+
+def _peak_bytes(fn, *args) -> int:
+    tracemalloc.start()
+    try:
+        fn(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_max_error_is_the_simulation_s_own_max_on_a_noisy_plant(root, mill):
+    """Axis by axis, the same run: bit for bit the max of simulate()'s error."""
+    plant = load_plant(root / "machines" / "plants" / "lugre_strict.yaml", mill)
+    ref = _reference(1500)
+    uc = 0.3 * np.cumsum(np.random.default_rng(3).uniform(-0.02, 0.02, (1500, 3)), axis=0)
+    for u in (None, uc):
+        full = simulate(ref, mill, plant, u).error_um
+        np.testing.assert_array_equal(max_error_um(ref, mill, plant, u),
+                                      np.max(np.abs(full), axis=0))
+    with pytest.raises(ValueError, match="shape"):
+        max_error_um(ref, mill, plant, uc[:-1])
+
+
+def test_max_error_holds_one_axis_where_simulate_holds_the_whole_run(mill):
+    ref = _reference(60_000)
+    simulate(ref, mill)                         # kernels compiled or loaded: not measured
+    per_sample_full = _peak_bytes(simulate, ref, mill) / len(ref)
+    per_sample_max = _peak_bytes(max_error_um, ref, mill) / len(ref)
+    assert per_sample_full > 200                # 9 tables (N, 3) of float64
+    # one axis' eight outputs and its inputs, about 100 bytes a sample
+    assert per_sample_max < 0.5 * per_sample_full
+
+
+def test_envelope_keeps_every_extreme_and_short_series_as_they_are():
+    t = np.arange(1000) * TS
+    y = np.sin(t)
+    assert envelope(t, y)[1] is y
+    n = 100_003
+    t = np.arange(n) * TS
+    y = np.random.default_rng(0).standard_normal(n)
+    te, ye = envelope(t, y)
+    assert te.shape == ye.shape == (2 * ENVELOPE_BINS + 1,)
+    assert ye.max() == y.max() and ye.min() == y.min()
+    assert te[0] == 0.0 and te[-1] == t[-1] and ye[-1] == y[-1]
+    assert np.all(np.diff(te) >= 0)
+    # each run's min and max, at the run's start
+    starts = np.searchsorted(t, te[:-1:2])
+    ends = np.append(starts[1:], n)
+    k = 7
+    assert ye[2 * k] == y[starts[k]:ends[k]].min()
+    assert ye[2 * k + 1] == y[starts[k]:ends[k]].max()
+
+
+def test_the_report_figure_does_not_copy_every_sample(mill, tmp_path):
+    n = 400_000
+    ref = _reference(n)
+    e = np.random.default_rng(1).standard_normal((n, 3))
+    comp = Compensation(reference=ref, u_c_V=0.1 * e, error_none_um=e, error_comp_um=0.5 * e)
+    plot_report(Compensation(reference=_reference(5000), u_c_V=np.zeros((5000, 3)),
+                             error_none_um=np.zeros((5000, 3)),
+                             error_comp_um=np.zeros((5000, 3))), tmp_path / "warm.png")
+    peak = _peak_bytes(plot_report, comp, tmp_path / "r.png")
+    assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
+    # nine curves of 400k points drawn in full: matplotlib holds >= 16 bytes a point each
+    assert peak < 9 * 16 * n / 4
