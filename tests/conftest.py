@@ -13,6 +13,10 @@ one worker, one after the other, as one unit. Two groups are made here:
 
 Within a worker the ``slow`` tests go first: a long test started last would run alone at
 the end while the other worker is idle.
+
+Each xdist worker runs on its own share of the cores (:func:`share_cores`): the main job's
+default ``--jobs`` is the cores this process may run on (``os.sched_getaffinity``), so two
+workers each forking a pool of every core would oversubscribe the machine twice over.
 """
 
 import os
@@ -30,6 +34,28 @@ settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def share_cores(worker: str | None, count: int, cpus: list[int]) -> set[int] | None:
+    """The cores xdist worker ``worker`` (``"gw<i>"``) of ``count`` runs on; None outside xdist.
+
+    The cores are dealt out in turn (worker i gets cpus[i], cpus[i + count], ...); with more
+    workers than cores each gets one, round robin.
+    """
+    if not worker or not worker.startswith("gw") or not cpus:
+        return None
+    i = int(worker[2:])
+    if count >= len(cpus):
+        return {cpus[i % len(cpus)]}
+    return set(cpus[i::count])
+
+
+if hasattr(os, "sched_setaffinity"):
+    _mine = share_cores(os.environ.get("PYTEST_XDIST_WORKER"),
+                        int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")),
+                        sorted(os.sched_getaffinity(0)))
+    if _mine is not None:
+        os.sched_setaffinity(0, _mine)
 
 
 @pytest.fixture(scope="session")

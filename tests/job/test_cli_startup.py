@@ -72,3 +72,15 @@ def test_jobs_below_one_is_exit_2(part, root, capsys):
 def test_jobs_defaults_to_the_cores():
     from postproc.parallel import default_jobs
     assert default_jobs() == len(os.sched_getaffinity(0))
+
+
+def test_xdist_workers_share_the_cores_so_default_pools_do_not_oversubscribe():
+    from conftest import share_cores
+    assert share_cores(None, 1, [0, 1]) is None                 # not under xdist
+    assert share_cores("gw0", 2, [0, 1]) == {0} and share_cores("gw1", 2, [0, 1]) == {1}
+    assert share_cores("gw1", 2, [0, 1, 2, 3]) == {1, 3}
+    assert share_cores("gw4", 3, [0, 1]) == {0}                  # more workers than cores
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if worker:                                                  # this very worker's share
+        assert len(os.sched_getaffinity(0)) <= max(1, -(-os.cpu_count() // count))
