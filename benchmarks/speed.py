@@ -15,9 +15,11 @@ Then, measured in this same run:
   cvxpy reference) over the default, piqp over the default, and the change of the max
   predicted error.
 
-    PYTHONPATH=. python benchmarks/speed.py [--parts fan,circle3d] [--jobs N] [--smoke]
+    PYTHONPATH=. python benchmarks/speed.py [--parts fan,circle3d] [--jobs N] [--smoke | --hour]
 
-``--smoke``: fan only, and the back ends on its first 1.5 s.
+``--smoke``: fan only, and the back ends on its first 1.5 s. ``--hour``: only the generated
+one-hour program (:mod:`long_program`), with the peak RSS of this process (the main job's)
+and of its largest worker; no jobs or back-end comparison.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from postproc.canon import Reference  # noqa: E402
 from postproc.commands.run import run_job  # noqa: E402
@@ -47,6 +50,7 @@ from postproc.config import load_machine  # noqa: E402
 from postproc.job import program_reference  # noqa: E402
 from postproc.nmpfp.compensate import compensate  # noqa: E402
 from postproc.parallel import default_jobs, open_executor  # noqa: E402
+from long_program import write_long_program  # noqa: E402
 
 PARTS = ("fan", "pocket", "circle3d", "butterfly", "drill_pocket")
 MACHINE = ROOT / "machines" / "mill.yaml"
@@ -95,12 +99,33 @@ def timed(ref, machine, **kw):
     return time.perf_counter() - t0, time.process_time() - c0, comp
 
 
+def hour(jobs: int) -> int:
+    """The main job on the generated one-hour program, with its memory."""
+    print(f"{load()} on {os.cpu_count()} cores; jobs {jobs}; the generated one-hour program")
+    with tempfile.TemporaryDirectory() as tmp:
+        prog = Path(tmp) / "hour.nc"
+        cells = write_long_program(prog, 60.0)
+        r = main_job(prog, jobs, Path(tmp) / "out")
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    kid = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    print(f"hour ({cells} cells) motion {r['motion']:7.1f} s  wall {r['wall']:7.1f} s  "
+          f"wall/motion {r['wall'] / r['motion']:5.3f}  CPU/motion {r['cpu'] / r['motion']:5.3f} "
+          f"(target <= 0.10)  p99 window {r['p99']:6.2f} ms wall, {r['p99_cpu']:5.2f} ms CPU "
+          f"(target <= 5)  [{load()}; stages s: {r['stages']}]")
+    print(f"peak RSS: main job {own:.0f} MB, largest worker {kid:.0f} MB "
+          f"(target <= 1024 MB for the job)")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default=",".join(PARTS), help="comma-separated sample names")
     ap.add_argument("--jobs", type=int, default=default_jobs())
     ap.add_argument("--smoke", action="store_true", help="fan only, short solver comparison")
+    ap.add_argument("--hour", action="store_true", help="the generated one-hour program only")
     a = ap.parse_args()
+    if a.hour:
+        return hour(a.jobs)
     machine = load_machine(MACHINE)
     parts = ["fan"] if a.smoke else [p.strip() for p in a.parts.split(",") if p.strip()]
     default = inspect.signature(compensate).parameters["solver"].default
