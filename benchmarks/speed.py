@@ -101,7 +101,8 @@ def timed(ref, machine, **kw):
 
 def hour(jobs: int) -> int:
     """The main job on the generated one-hour program, with its memory."""
-    print(f"{load()} on {os.cpu_count()} cores; jobs {jobs}; the generated one-hour program")
+    print(f"{load()} on {os.cpu_count()} cores; jobs {jobs}; the generated one-hour program",
+          flush=True)          # before the pool forks: its workers would print it again
     with tempfile.TemporaryDirectory() as tmp:
         prog = Path(tmp) / "hour.nc"
         cells = write_long_program(prog, 60.0)

@@ -73,7 +73,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     from dataclasses import replace
 
     from postproc.config import load_machine
-    from postproc.evaluate.report import job_report
+    from postproc.evaluate.report import job_report, preload
     from postproc.evaluate.spread import machine_spread, spread_baseline
     from postproc.job import program_reference
     from postproc.nmpfp.compensate import compensate
@@ -108,6 +108,8 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
             show(done, total)
             if baseline is None and executor is not None:
                 baseline = spread_baseline(reference, machine, executor)
+                # the workers are started and busy: import the report's modules meanwhile
+                preload()
 
         comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress)
     t_nmpfp = time.perf_counter() - t0 - t_plan

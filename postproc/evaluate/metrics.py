@@ -10,7 +10,6 @@ nearest vertices) — not the per-axis norm, which overstates the error along th
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 AXES = ("X", "Y", "Z")
 
@@ -35,6 +34,10 @@ def contour_error_mm(path_mm: np.ndarray, points_mm: np.ndarray, k_nearest: int 
     (M,) ndarray
         Distance in mm.
     """
+    # imported here, not with the module: scipy.spatial takes about as long to import as the
+    # rest of the report, and the main job imports it while its workers solve (report.preload)
+    from scipy.spatial import cKDTree
+
     path = np.asarray(path_mm, dtype=float)
     pts = np.asarray(points_mm, dtype=float)
     keep = np.zeros(len(path), dtype=bool)

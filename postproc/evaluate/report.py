@@ -32,6 +32,7 @@ as JSON ``null`` (see :func:`postproc.outputs.json_text`).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -211,6 +212,30 @@ class Report:
         if self.compute_time_s:
             out["compute_time_s"] = dict(self.compute_time_s)
         return out
+
+
+def preload() -> threading.Thread:
+    """Import, in a background thread, what the main job's report and figure need.
+
+    matplotlib (the figure) and scipy.spatial (the contour error) take most of a short
+    part's fixed cost to import. The main job starts this while its process would only wait
+    for the executor's workers, and only once they are all started: a process forked while
+    another thread holds an import lock could not import that module.
+
+    Returns
+    -------
+    threading.Thread
+        Started, a daemon; importing a module it is importing waits for it.
+    """
+    def load() -> None:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+        import scipy.spatial  # noqa: F401
+
+    t = threading.Thread(target=load, name="postproc-preload", daemon=True)
+    t.start()
+    return t
 
 
 def reduction_pct(before: float, after: float) -> float:
