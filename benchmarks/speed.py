@@ -130,7 +130,8 @@ def main() -> int:
     machine = load_machine(MACHINE)
     parts = ["fan"] if a.smoke else [p.strip() for p in a.parts.split(",") if p.strip()]
     default = inspect.signature(compensate).parameters["solver"].default
-    print(f"{load()} on {os.cpu_count()} cores; jobs {a.jobs}; solver {default} (the default)")
+    print(f"{load()} on {os.cpu_count()} cores; jobs {a.jobs}; solver {default} (the default)",
+          flush=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         for name in parts:
