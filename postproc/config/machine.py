@@ -42,6 +42,10 @@ JERK_MM_S3 = (10.0, 1e7)            # 10 mm/s³ .. 10^4 m/s³
 TRAVEL_MM = 1e4                     # |coordinate| of travel, G28/G30 and work offsets: 10 m
 TOOL_LENGTH_MM = 1e3                # |tool length offset|
 FRICTION_MAX_V = 10.0               # |friction level|: a ±10 V command interface
+PRESLIDING_UM = (0.0, 50.0)         # table travel at the static level (0: the rigid stick)
+#: The quasi-static pre-sliding spring closes a loop with the position controller in the stick
+#: band (postproc.drive.friction.creep): its gain K_p(K_v + K_i)/k must stay below this.
+PRESLIDING_LOOP_GAIN_MAX = 0.5
 
 
 # --------------------------------------------------------------------------- dataclasses
@@ -86,15 +90,29 @@ class StribeckParams:
     # "karnopp": a sticking drive stops (friction also absorbs the step's momentum);
     # "paper": friction equals the applied signal only, so the drive may coast in the band.
     stick: str = "karnopp"
+    # Pre-sliding of the stick band (postproc.drive.friction.creep): the table's elastic
+    # travel, µm, at the mean static level; 0 (the default, key absent) is the rigid stick.
+    presliding_um: float = 0.0
 
     def scaled(self, factor: float, static_only: bool = False) -> "StribeckParams":
-        """The same curve with every friction level (or only d_s±) multiplied by ``factor``."""
+        """The same curve with every friction level (or only d_s±) multiplied by ``factor``.
+
+        The pre-sliding travel at the static level is kept (the spring scales with it).
+        """
         fc = 1.0 if static_only else factor
         return StribeckParams(
             self.ds_pos_V * factor, self.ds_neg_V * factor,
             self.dc_pos_V * fc, self.dc_neg_V * fc,
             self.omega_zero_rad_s, self.omega1_pos_rad_s, self.omega1_neg_rad_s,
-            self.omega2_pos_rad_s, self.omega2_neg_rad_s, self.stick)
+            self.omega2_pos_rad_s, self.omega2_neg_rad_s, self.stick, self.presliding_um)
+
+    @property
+    def presliding_V_per_mm(self) -> float:
+        """k, the pre-sliding stiffness: mean static level / travel at it, V per mm of table
+        travel; 0 for the rigid stick."""
+        if self.presliding_um <= 0.0:
+            return 0.0
+        return 0.5 * (abs(self.ds_pos_V) + abs(self.ds_neg_V)) / (self.presliding_um * 1e-3)
 
 
 @dataclass(frozen=True)
@@ -163,6 +181,11 @@ class NmpfpConfig:
     # What h multiplies: "coulomb" (d_c± in the last motion's direction) or "stop" (the
     # friction the model held when it stuck at the last stop, u_c included).
     start_held: str = "coulomb"
+    # Pre-sliding travels (µm at the static level, postproc.drive.friction.creep) whose models
+    # the cost averages, each friction scale with each (postproc.nmpfp.predict.cost_models):
+    # a design robust to a stick band from rigid (0) to soft without identifying it. Empty:
+    # the machine file's own axes.<a>.friction.presliding_um.
+    presliding_scenarios_um: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -252,6 +275,7 @@ def _friction(s: Section) -> StribeckParams:
         omega2_pos_rad_s=s.number("omega2_pos_rad_s", within=(1e-3, 1e4)),
         omega2_neg_rad_s=s.number("omega2_neg_rad_s", below=0, within=(-1e4, -1e-3)),
         stick=s.string("stick", "karnopp"),
+        presliding_um=s.number("presliding_um", 0.0, within=PRESLIDING_UM),
     )
     check(p.stick in STICK_MODELS, f"must be one of {', '.join(STICK_MODELS)}", s.file,
            s.key("stick"), p.stick)
@@ -281,13 +305,35 @@ def _limits(s: Section) -> AxisLimits:
     return p
 
 
-def _axis(name: str, s: Section) -> AxisConfig:
+def _axis(name: str, s: Section, Ts_s: float) -> AxisConfig:
     a = AxisConfig(name=name, servo=_servo(s.section("servo")),
                    controller=_controller(s.section("controller")),
                    friction=_friction(s.section("friction")),
                    limits=_limits(s.section("limits")))
+    _check_presliding(a, a.friction.presliding_um, Ts_s, s.file,
+                      s.key("friction") + ".presliding_um")
     s.finish()
     return a
+
+
+def presliding_max_um(axis: AxisConfig, Ts_s: float) -> float:
+    """The softest pre-sliding travel (µm) the axis' position loop allows.
+
+    In the stick band the quasi-static spring (postproc.drive.friction.creep) and the
+    position loop form a sampled loop of gain K_p (K_v + K_i) / k, k the stiffness (V/mm);
+    it must stay at most :data:`PRESLIDING_LOOP_GAIN_MAX`.
+    """
+    c, f = axis.controller, axis.friction
+    gain = c.Kp_rad_per_mm_s * c.Kv_V_s_per_rad * (1.0 + Ts_s / c.Tv_s)      # V/mm
+    return PRESLIDING_LOOP_GAIN_MAX * 0.5 * (abs(f.ds_pos_V) + abs(f.ds_neg_V)) / gain * 1e3
+
+
+def _check_presliding(axis: AxisConfig, travel_um: float, Ts_s: float, file: str,
+                      key: str) -> None:
+    top = presliding_max_um(axis, Ts_s)
+    check(travel_um <= top, f"must be at most {top:.3g} µm on axis {axis.name} (a softer "
+          "stick band and this axis' position loop form an unstable sampled loop)",
+          file, key, travel_um)
 
 
 def _motion(s: Section) -> MotionConfig:
@@ -334,6 +380,19 @@ def _start_scenarios(s: Section, key: str) -> tuple[str | float, ...]:
     return out
 
 
+def _presliding_scenarios(s: Section, key: str) -> tuple[float, ...]:
+    """``nmpfp.presliding_scenarios_um``: 0 to 5 distinct travels in µm (0: rigid)."""
+    v = s.raw(key, [])
+    if not (isinstance(v, (list, tuple)) and len(v) <= 5
+            and numbers_in(v, len(v), *PRESLIDING_UM)):
+        raise MachineFileError(f"must be a list of 0 to 5 pre-sliding travels in µm, each in "
+                               f"[{PRESLIDING_UM[0]:g}, {PRESLIDING_UM[1]:g}] (0: rigid)",
+                               s.file, s.key(key), v)
+    out = tuple(float(c) for c in v)
+    check(len(set(out)) == len(out), "travels must be distinct", s.file, s.key(key), v)
+    return out
+
+
 def _nmpfp(s: Section) -> NmpfpConfig:
     n = NmpfpConfig(
         n_p=s.integer("n_p", at_least=1, at_most=1000),
@@ -353,6 +412,7 @@ def _nmpfp(s: Section) -> NmpfpConfig:
         rest_weight=s.number("rest_weight", 1.0, within=(0.0, 1e6)),
         start_scenarios=_start_scenarios(s, "start_scenarios"),
         start_held=s.choice("start_held", ("coulomb", "stop"), "coulomb"),
+        presliding_scenarios_um=_presliding_scenarios(s, "presliding_scenarios_um"),
     )
     check(n.friction_scales_levels in ("all", "static"), "must be 'all' or 'static'", s.file,
            s.key("friction_scales_levels"), n.friction_scales_levels)
@@ -461,11 +521,14 @@ def parse_machine(data: Any, file: str = "<machine>", *, check_loops: bool = Tru
     axes_s = top.section("axes")
     axes = []
     for axis_name in AXIS_NAMES:
-        axes.append(_axis(axis_name, axes_s.section(axis_name)))
+        axes.append(_axis(axis_name, axes_s.section(axis_name), ts))
     axes_s.finish()
     if check_loops:
         check_machine_loops(tuple(axes), ts, file)
     nmpfp = _nmpfp(top.section("nmpfp"))
+    for a in axes:
+        for t in nmpfp.presliding_scenarios_um:
+            _check_presliding(a, t, ts, file, "nmpfp.presliding_scenarios_um")
     setup = _setup(top.section("setup", {}))
     controller = _controller_output(top.section("controller", {}))
     gcode = _gcode(top.section("gcode", {}))

@@ -7,6 +7,17 @@
 k_s is the stick-branch momentum gain of :func:`stick_gain` (0 reads eq. 7 literally;
 see :mod:`postproc.drive.model` for why Karnopp's reading is the default).
 
+**Pre-sliding** (optional, ``friction.presliding_um`` of the machine file; absent: the rigid
+stick above, bit for bit). A real drive's stick is not rigid: under a load below the
+break-away level the table creeps elastically (LuGre's bristles, Maxwell-slip's elements),
+by the pre-sliding travel at the static level. The model reads the stick band as a
+quasi-static elasto-plastic spring of stiffness k (V per mm of table travel): the bristle
+mode (hundreds of Hz) settles within a period, so the table sits where the spring holds the
+friction the stick band balances, z = d/k (mm), and :func:`creep` moves it by the change of
+z while the drive sticks. Sliding, z follows d too (the bristles at their steady deflection)
+but moves nothing. Under the held drive signal of a rest the integrator then closes the
+stop error through the spring instead of winding up against a rigid stick.
+
 The law is written here once in each of the forms the code needs:
 
 * scalar, on plain floats, for the per-sample loops — :func:`stribeck_scalar`,
@@ -17,7 +28,7 @@ The law is written here once in each of the forms the code needs:
 * vectorised over arrays — :func:`stribeck`, :func:`sliding_friction`,
   :func:`sliding_branch` — for the baselines, the identification and the tests.
 
-The scalar functions take the parameters as the flat tuple (or (10,) array) of
+The scalar functions take the parameters as the flat tuple (or (11,) array) of
 :func:`friction_tuple`.
 """
 
@@ -31,15 +42,20 @@ from postproc.drive._numba import jitable
 from postproc.config import StribeckParams
 
 
+#: Length of :func:`friction_tuple`.
+N_FRICTION = 11
+
+
 def friction_tuple(p: StribeckParams, stick_gain_V_s_per_rad: float = 0.0) -> tuple[float, ...]:
-    """(d_s⁺, d_s⁻, d_c⁺, d_c⁻, Ω_ω, Ω₁⁺, Ω₁⁻, Ω₂⁺, Ω₂⁻, k_stick) of eq. (7).
+    """(d_s⁺, d_s⁻, d_c⁺, d_c⁻, Ω_ω, Ω₁⁺, Ω₁⁻, Ω₂⁺, Ω₂⁻, k_stick, k_presliding) of eq. (7).
 
     ``k_stick`` (V per rad/s) is the stick-branch momentum gain of :func:`stick_gain`:
-    0 reads eq. (7) literally.
+    0 reads eq. (7) literally. ``k_presliding`` (V per mm of table travel) is the
+    pre-sliding stiffness of :func:`creep` (``p.presliding_V_per_mm``): 0 is the rigid stick.
     """
     return (p.ds_pos_V, p.ds_neg_V, p.dc_pos_V, p.dc_neg_V, p.omega_zero_rad_s,
             p.omega1_pos_rad_s, p.omega1_neg_rad_s, p.omega2_pos_rad_s, p.omega2_neg_rad_s,
-            float(stick_gain_V_s_per_rad))
+            float(stick_gain_V_s_per_rad), float(p.presliding_V_per_mm))
 
 
 def stick_gain(Ad: np.ndarray, Bd: np.ndarray, stick: str) -> float:
@@ -109,6 +125,24 @@ def stribeck_derivatives(w: float, ua: float, fp) -> tuple[float, float, float]:
     e1 = math.exp(-w / w1)
     e2 = math.exp(-w / w2)
     return ds * e1 + dc * (1.0 - e2), -ds * e1 / w1 + dc * e2 / w2, 0.0
+
+
+@jitable
+def presliding(fp) -> bool:
+    """Whether the stick band has a pre-sliding spring (k > 0, :func:`creep`)."""
+    return fp[10] > 0.0
+
+
+@jitable
+def creep(w: float, d: float, z: float, fp) -> tuple[float, float]:
+    """Pre-sliding over one period: the table's elastic travel ΔP (mm) and the bristle z' (mm).
+
+    z' = d/k, d the friction of the period (:func:`stribeck_scalar`) and k = ``fp[10]``
+    (V/mm, > 0: call only when :func:`presliding`); ΔP = z' − z while the drive sticks
+    (|ω| ≤ Ω_ω), else 0. The tangent: δz' = δd/k, δΔP = δz' − δz while sticking.
+    """
+    zn = d / fp[10]
+    return (zn - z if sticking(w, fp) else 0.0), zn
 
 
 # --------------------------------------------------------------------------- vector form

@@ -200,6 +200,9 @@ class AxisResponse:
     u_V: np.ndarray          # controller output u(k) (without u_c)
     friction_V: np.ndarray   # d(k)
     q_V: np.ndarray          # integrator state q(k)
+    # with pre-sliding (friction.presliding_um), the bristle z(k+1) (mm) after each step
+    # (postproc.drive.friction.creep); None for the rigid stick
+    bristle_mm: np.ndarray | None = None
 
 
 def initial_state(R0_mm: float) -> np.ndarray:
@@ -220,8 +223,10 @@ def simulate_axis(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray | None =
         Compensation u_c(k); zero when omitted.
     friction : bool
         False simulates the ideal friction-free system of eq. (9).
-    x0 : (4,) array, optional
-        Initial state [P(0), ω(0), q(-1), R(-1)]; at rest on R(0) by default.
+    x0 : (4,) or (5,) array, optional
+        Initial state [P(0), ω(0), q(-1), R(-1)] (and the bristle z(0), mm, with
+        pre-sliding; :func:`postproc.drive.step.at_rest_state` otherwise); at rest on R(0)
+        by default.
 
     Returns
     -------
@@ -233,9 +238,10 @@ def simulate_axis(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray | None =
     if uc.shape != (n,):
         raise ValueError(f"u_c_V has shape {uc.shape}, expected ({n},)")
     x = initial_state(R[0]) if x0 is None else np.asarray(x0, dtype=float)
-    P, w, u, d, q = step.simulate(model.packed, model.friction_tuple if friction else None,
-                                  R, uc, x)
-    return AxisResponse(position_mm=P, omega_rad_s=w, u_V=u, friction_V=d, q_V=q)
+    fp = model.friction_tuple if friction else None
+    z = np.empty(n) if step.state_width(fp) == 5 else None
+    P, w, u, d, q = step.simulate(model.packed, fp, R, uc, x, z)
+    return AxisResponse(position_mm=P, omega_rad_s=w, u_V=u, friction_V=d, q_V=q, bristle_mm=z)
 
 
 @dataclass(frozen=True)

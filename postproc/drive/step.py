@@ -6,6 +6,9 @@ model, the optimiser's rollouts and the virtual CNC.
     x'  = A @ x + B * R_k + D * (u_c_k - d)      # eq. (6)               advance()
 
 with x = [P, ω, q(k-1), R(k-1)] (mm, rad/s, V, mm); :func:`step` is the three in a row.
+With pre-sliding (:func:`postproc.drive.friction.creep`, k = fp[10] > 0) the state gains
+the bristle z (mm), x = [P, ω, q(k-1), R(k-1), z], and P' gains the creep ΔP while the
+drive sticks; without it the state is 4 long and nothing of it is computed.
 The virtual CNC runs :func:`control` and :func:`integrator` (q, row 3 of eq. 6) on the
 *measured* state and integrates its own mechanics; the optimiser differentiates the
 step, :func:`tangent_control` and :func:`tangent_advance`, which are written in plain
@@ -22,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from postproc.drive._numba import compiled, jitable
-from postproc.drive.friction import stribeck_scalar
+from postproc.drive.friction import N_FRICTION, creep, presliding, stribeck_scalar
 
 
 def pack_matrices(A: np.ndarray, B: np.ndarray, D: np.ndarray, F: np.ndarray,
@@ -94,7 +97,7 @@ def step(S, fp, friction, x_p, x_w, x_q, x_r, r, uc):
     ----------
     S : tuple
         :func:`step_coefficients`.
-    fp : tuple or (10,) array
+    fp : tuple or (11,) array
         Eq. (7)'s parameters (:func:`postproc.drive.friction.friction_tuple`).
     friction : bool
         False: the friction-free system of eq. (9) (d = 0).
@@ -136,11 +139,17 @@ def tangent_advance(S, sp, sw, sq, dv):
             a20 * sp + a21 * sw + a22 * sq)
 
 
-def _simulate_impl(S, fp, friction, R, uc, x0, P_out, w_out, u_out, d_out, q_out):
+def _simulate_impl(S, fp, friction, R, uc, x0, P_out, w_out, u_out, d_out, q_out, z_out):
     x_p, x_w, x_q, x_r = x0[0], x0[1], x0[2], x0[3]
+    presl = friction and presliding(fp)
+    x_z = x0[4] if presl else 0.0
     for k in range(R.shape[0]):
         r = R[k]
         u, dk, n_p, n_w, n_q = step(S, fp, friction, x_p, x_w, x_q, x_r, r, uc[k])
+        if presl:
+            dp, x_z = creep(x_w, dk, x_z, fp)
+            n_p += dp
+            z_out[k] = x_z
         P_out[k] = x_p
         w_out[k] = x_w
         u_out[k] = u
@@ -151,11 +160,35 @@ def _simulate_impl(S, fp, friction, R, uc, x0, P_out, w_out, u_out, d_out, q_out
 
 _simulate_fast = compiled(_simulate_impl)
 
-_NO_FRICTION = np.ones(10)
+_NO_FRICTION = np.ones(N_FRICTION)
+_NO_FRICTION[10] = 0.0
+
+
+def state_width(fp) -> int:
+    """Length of the state the step carries: 5 with pre-sliding (the bristle z), else 4."""
+    return 5 if fp is not None and presliding(fp) else 4
+
+
+def at_rest_state(M: np.ndarray, fp, x: np.ndarray) -> np.ndarray:
+    """``x`` (4 or 5 entries, or rows of them) widened to :func:`state_width`.
+
+    A 4-entry state of a pre-sliding model gets the bristle that holds the drive at rest
+    there, z = clip(F·x + g_R·R(k-1), d_s⁻, d_s⁺)/k (the stick band's balance with the
+    reference still, R(k) = R(k-1)): 0 for a drive at rest on R with its integrator empty.
+    """
+    x = np.asarray(x, dtype=float)
+    width = state_width(fp)
+    if x.shape[-1] >= width:
+        return x
+    out = np.zeros(x.shape[:-1] + (width,))
+    out[..., :4] = x
+    ua = x @ M[5] + M[3, 3] * x[..., 3]
+    out[..., 4] = np.clip(ua, fp[1], fp[0]) / fp[10]
+    return out
 
 
 def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.ndarray,
-             x0: np.ndarray) -> tuple[np.ndarray, ...]:
+             x0: np.ndarray, z_out: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """Run the closed loop of eq. (6) with friction (7) over a whole reference.
 
     Parameters
@@ -166,8 +199,11 @@ def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.
         Friction parameters; None for the friction-free system of eq. (9).
     R, uc : (N,) arrays
         Reference (mm) and compensation (V).
-    x0 : (4,) array
-        State [P(0), ω(0), q(-1), R(-1)].
+    x0 : (4,) or (5,) array
+        State [P(0), ω(0), q(-1), R(-1)] (and z(0) with pre-sliding; a 4-entry state gets
+        :func:`at_rest_state`'s bristle).
+    z_out : (N,) array, optional, written
+        With pre-sliding, the bristle z(k+1) (mm) after each step (untouched without).
 
     Returns
     -------
@@ -179,6 +215,17 @@ def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.
     n = R.shape[0]
     out = tuple(np.empty(n) for _ in range(5))
     fpa = _NO_FRICTION if fp is None else np.asarray(fp, dtype=float)
-    _simulate_fast(step_coefficients(M), fpa, fp is not None, R, uc,
-                   np.asarray(x0, dtype=float), *out)
+    x = np.asarray(x0, dtype=float) if fp is None else at_rest_state(M, fpa, x0)
+    if fp is None or state_width(fpa) == 4:
+        z = _NO_Z
+    elif z_out is None:
+        z = np.empty(n)
+    elif z_out.shape != (n,):
+        raise ValueError(f"z_out has shape {z_out.shape}, expected ({n},)")
+    else:
+        z = z_out
+    _simulate_fast(step_coefficients(M), fpa, fp is not None, R, uc, x, *out, z)
     return out
+
+
+_NO_Z = np.zeros(1)

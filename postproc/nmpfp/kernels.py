@@ -9,7 +9,7 @@ is the drive's, compiled in: the step of eqs. (6)-(8) and its tangent-linear for
 (:mod:`postproc.drive.friction`). The obvious matrix form of eqs. (2)-(8) is kept in
 tests/drive/test_model.py as the reference these must match.
 
-Friction parameters travel as the (10,) array of
+Friction parameters travel as the (11,) array of
 :func:`postproc.drive.friction.friction_tuple`, the model as the (6, 4) array of
 :func:`postproc.drive.step.pack_matrices`.
 """
@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from postproc.drive._numba import compiled
-from postproc.drive.friction import sticking, stribeck_derivatives, stribeck_scalar
+from postproc.drive.friction import (creep, presliding, sticking, stribeck_derivatives,
+                                     stribeck_scalar)
 from postproc.drive.step import (advance, control, step_coefficients, tangent_advance,
                                  tangent_control)
 
@@ -31,16 +32,26 @@ def _rollout_impl(M, fp, R, uc0, du, x0, P_out, G_out, want_jac, x_end, dd_out):
     n_c = du.shape[0]
     S = step_coefficients(M)
     x_p, x_w, x_q, x_r = x0[0], x0[1], x0[2], x0[3]
+    # pre-sliding: the bristle z (mm) is the state's fifth entry (postproc.drive.friction.creep)
+    presl = presliding(fp)
+    x_z = x0[4] if presl else 0.0
+    inv_k = 1.0 / fp[10] if presl else 0.0
     uc = uc0
-    # state sensitivities ∂(P, ω, q)/∂Δu_c(j); ∂R(k-1)/∂Δu = 0, ∂u_c(k+i)/∂Δu_c(j) = [j < i]
+    # state sensitivities ∂(P, ω, q, z)/∂Δu_c(j); ∂R(k-1)/∂Δu = 0, ∂u_c(k+i)/∂Δu_c(j) = [j < i]
     sp = np.zeros(n_c)
     sw = np.zeros(n_c)
     sq = np.zeros(n_c)
+    sz = np.zeros(n_c)
     for i in range(n_p):
         r = R[i]
         ua = control(S, x_p, x_w, x_q, x_r, r) + uc                        # eq. (8)
         dk, dd_w, dd_u = stribeck_derivatives(x_w, ua, fp)                  # eq. (7)
         n_p_, n_w, n_q = advance(S, x_p, x_w, x_q, x_r, r, uc - dk)         # eq. (6)
+        stuck = False
+        if presl:
+            stuck = sticking(x_w, fp)
+            dp, x_z = creep(x_w, dk, x_z, fp)
+            n_p_ += dp
         if want_jac:
             dd_out[i, 0] = dd_w
             dd_out[i, 1] = dd_u
@@ -48,8 +59,14 @@ def _rollout_impl(M, fp, R, uc0, du, x0, P_out, G_out, want_jac, x_end, dd_out):
             for j in range(i if i < n_c else n_c):
                 ducj = 1.0   # u_c(k+i) = u_c(k) + Σ_{j<i} Δu_c(k+j)
                 dua = tangent_control(S, sp[j], sw[j], sq[j], ducj)
-                dv = ducj - (dd_w * sw[j] + dd_u * dua)
+                ddk = dd_w * sw[j] + dd_u * dua
+                dv = ducj - ddk
                 p_, w_, q_ = tangent_advance(S, sp[j], sw[j], sq[j], dv)
+                if presl:
+                    z_ = ddk * inv_k
+                    if stuck:
+                        p_ += z_ - sz[j]
+                    sz[j] = z_
                 sp[j] = p_
                 sw[j] = w_
                 sq[j] = q_
@@ -62,6 +79,8 @@ def _rollout_impl(M, fp, R, uc0, du, x0, P_out, G_out, want_jac, x_end, dd_out):
     x_end[1] = x_w
     x_end[2] = x_q
     x_end[3] = x_r
+    if presl:
+        x_end[4] = x_z
     return uc
 
 
@@ -77,7 +96,7 @@ def rollout(M: np.ndarray, fp: np.ndarray, R: np.ndarray, uc0: float, du: np.nda
     ----------
     M : (6, 4) ndarray
         Packed model, :func:`postproc.drive.step.pack_matrices`.
-    fp : (10,) ndarray
+    fp : (11,) ndarray
         Friction parameters, :func:`postproc.drive.friction.friction_tuple` order.
     R : (n_p,) ndarray
         R(k … k+n_p-1), mm.
@@ -85,15 +104,15 @@ def rollout(M: np.ndarray, fp: np.ndarray, R: np.ndarray, uc0: float, du: np.nda
         u_c(k), V (already applied; Δu_c(k) takes effect at k+1).
     du : (n_c,) ndarray
         Δu_c(k … k+n_c-1), V; u_c is held after k+n_c (eq. 13).
-    x0 : (4,) ndarray
-        [P(k), ω(k), q(k-1), R(k-1)].
+    x0 : (4,) ndarray, or (5,) with pre-sliding (``fp[10]`` > 0)
+        [P(k), ω(k), q(k-1), R(k-1)] (and the bristle z(k), mm).
     P_out : (n_p,) ndarray, written
         P(k+1 … k+n_p), mm.
     G_out : (n_p, n_c) ndarray, optional, written
         Exact tangent-linear sensitivity ∂P(k+1+i)/∂Δu_c(k+j), mm/V (zero for j ≥ i,
         by causality). Not touched when None.
-    x_end : (4,) ndarray, optional, written
-        The state [P, ω, q, R] after the last step (the next window's start).
+    x_end : (4,) or (5,) ndarray, optional, written
+        The state [P, ω, q, R] (and z) after the last step (the next window's start).
     dd_out : (n_p, 2) ndarray, optional, written with G_out
         ∂d/∂ω and ∂d/∂u_a of eq. (7) at every step (the tangent-linear model's
         time-varying coefficients, for the sparse subproblem).
@@ -103,7 +122,7 @@ def rollout(M: np.ndarray, fp: np.ndarray, R: np.ndarray, uc0: float, du: np.nda
     float
         u_c after the last step, V.
     """
-    xe = np.empty(4) if x_end is None else x_end
+    xe = np.empty(5) if x_end is None else x_end
     if G_out is None:
         return _rollout_fast(M, fp, R, uc0, du, x0, P_out, _NO_JAC, False, xe, _NO_DD)
     G_out[:] = 0.0

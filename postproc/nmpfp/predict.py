@@ -71,7 +71,28 @@ import numpy as np
 
 from postproc.config import NmpfpConfig
 from postproc.drive.model import AxisModel
+from postproc.drive.step import at_rest_state
 from postproc.nmpfp import kernels
+
+
+def cost_models(model: AxisModel, cfg: NmpfpConfig) -> tuple[list[AxisModel], int]:
+    """The axis model behind every friction row of the cost, and the nominal row.
+
+    Rows are ``cfg.friction_scales`` (eq. 7's levels × s) times the pre-sliding travels of
+    ``cfg.presliding_scenarios_um`` (:func:`postproc.drive.friction.creep`; empty: the
+    machine file's own ``friction.presliding_um``), scale after scale. The nominal row is
+    the scale nearest 1 with the travel nearest the machine file's.
+    """
+    static = cfg.friction_scales_levels == "static"
+    travels = cfg.presliding_scenarios_um or (model.friction.presliding_um,)
+    out = [replace(model, friction=replace(model.friction.scaled(f, static), presliding_um=t))
+           if t != model.friction.presliding_um else
+           replace(model, friction=model.friction.scaled(f, static))
+           for f in cfg.friction_scales for t in travels]
+    scales = np.asarray(cfg.friction_scales, dtype=float)
+    i_s = int(np.argmin(np.abs(scales - 1.0)))
+    i_t = int(np.argmin(np.abs(np.asarray(travels) - model.friction.presliding_um)))
+    return out, i_s * len(travels) + i_t
 
 
 @dataclass(frozen=True)
@@ -82,13 +103,13 @@ class Predictor:
     ----------
     M : (6, 4) ndarray
         Packed closed-loop model (:func:`postproc.drive.step.pack_matrices`).
-    fp : (10,) ndarray
+    fp : (11,) ndarray
         Friction parameters of eq. (7).
     n_p, n_c : int
         Prediction and control horizons.
     du_max_V : float
         Δū of eq. (17), the scale of z.
-    fps : (m, 10) ndarray
+    fps : (m, 11) ndarray
         The friction models of the cost (row ``nominal`` is ``fp``); one row by default.
     nominal : int
         The row of ``fps`` that is the machine file's friction (scale 1.0, or the one
@@ -115,13 +136,9 @@ class Predictor:
 
     @classmethod
     def from_model(cls, model: AxisModel, cfg: NmpfpConfig) -> "Predictor":
-        """Build from an axis model and the optimiser settings (``cfg.friction_scales``)."""
-        fp = np.asarray(model.friction_tuple, dtype=float)
-        scales = np.asarray(cfg.friction_scales, dtype=float)
-        fps = np.tile(fp, (scales.shape[0], 1))
-        levels = 2 if cfg.friction_scales_levels == "static" else 4
-        fps[:, 0:levels] *= scales[:, None]      # d_s± (and d_c±) of eq. (7)
-        nominal = int(np.argmin(np.abs(scales - 1.0)))
+        """Build from an axis model and the optimiser settings (the rows of :func:`cost_models`)."""
+        models, nominal = cost_models(model, cfg)
+        fps = np.array([m.friction_tuple for m in models], dtype=float)
         return cls(M=model.packed,
                    fp=fps[nominal].copy(), n_p=cfg.n_p, n_c=cfg.n_c, du_max_V=cfg.du_max_V,
                    fps=fps, nominal=nominal, input_weight=cfg.input_weight,
@@ -171,20 +188,37 @@ class Predictor:
         """Length of E: n_blocks · n_p."""
         return self.n_blocks * self.n_p
 
+    @property
+    def state_width(self) -> int:
+        """Entries of a model's state: 5 when a row has pre-sliding (the bristle z), else 4."""
+        return 5 if np.any(self.fps[:, 10] > 0.0) else 4
+
     def states(self, x0: np.ndarray) -> np.ndarray:
-        """x0 as (m, 4): a (4,) state is the same for every model (e.g. at rest)."""
+        """x0 as (m, :attr:`state_width`): a (4,) state is the same for every model (e.g. at
+        rest); a 4-wide state of a pre-sliding row gets the bristle that holds it at rest
+        (:func:`postproc.drive.step.at_rest_state`)."""
         x0 = np.asarray(x0, dtype=float)
-        return np.tile(x0, (self.n_models, 1)) if x0.ndim == 1 else x0
+        x = np.tile(x0, (self.n_models, 1)) if x0.ndim == 1 else x0
+        if x.shape[1] >= self.state_width:
+            return x
+        out = np.zeros((x.shape[0], self.state_width))
+        for i in range(x.shape[0]):
+            out[i, :x.shape[1]] = x[i]
+            if self.fps[i, 10] > 0.0:
+                out[i] = at_rest_state(self.M, self.fps[i], x[i])
+        return out
 
     def nominal_state(self, x0: np.ndarray) -> np.ndarray:
-        """The nominal model's (4,) state out of a (4,) or (m, 4) ``x0``."""
+        """The nominal model's state (:attr:`state_width`) out of a (4,) or (m, 4) ``x0``."""
         x0 = np.asarray(x0, dtype=float)
-        return x0 if x0.ndim == 1 else x0[self.nominal]
+        x = x0 if x0.ndim == 1 else x0[self.nominal]
+        return x if x.shape[0] >= self.state_width else self.states(x)[self.nominal]
 
     def advance(self, x: np.ndarray, uc0_V: float, R_mm: np.ndarray, du_V: np.ndarray,
                 x_out: np.ndarray) -> None:
         """Apply increments ``du_V`` to every model: (m, 4) state ``x`` -> ``x_out``."""
         P = np.empty(R_mm.shape[0])
+        x_out[:] = x           # a rigid row of a pre-sliding cost keeps its (unused) z
         for i in range(self.n_models):
             kernels.rollout(self.M, self.fps[i], R_mm, float(uc0_V), du_V, x[i], P, None,
                             x_out[i])
