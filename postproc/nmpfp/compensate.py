@@ -50,7 +50,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -61,7 +61,7 @@ from postproc.config import Machine, NmpfpConfig
 from postproc.drive import step
 from postproc.drive.friction import sticking, stribeck_scalar
 from postproc.drive.model import AxisModel, initial_state, machine_models, simulate_axis
-from postproc.nmpfp.predict import Predictor
+from postproc.nmpfp.predict import Predictor, cost_models
 from postproc.nmpfp.qp import DEFAULT_SOLVER, SOLVERS, make_qp
 
 #: ``solver`` values: the SCP back ends, and the paper-faithful NLP reference.
@@ -330,18 +330,25 @@ def _start_state(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray, s: int,
     stop = int(moved[-1]) + 1 if moved.size else 0
     stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop:s]) <= model.friction.omega_zero_rad_s)
     held = float(r.friction_V[stop + stuck[0]]) if stuck.size else float(r.friction_V[s - 1])
-    return np.array([r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]]), held
+    x = [r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]]
+    if r.bristle_mm is not None:
+        x.append(r.bristle_mm[s - 1])          # pre-sliding: the bristle z(s)
+    return np.array(x), held
 
 
 def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
                  s: int, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_start_state` of every friction model of ``cfg.friction_scales``, (m, 4) and
+    """:func:`_start_state` of every friction model of the cost
+    (:func:`postproc.nmpfp.predict.cost_models`), (m, 4) (or (m, 5) with pre-sliding) and
     (m,); ``x0``: (m, 4) states at sample 0, at rest by default."""
-    static = cfg.friction_scales_levels == "static"
-    out = [_start_state(replace(model, friction=model.friction.scaled(f, static)),
-                        R_mm, u_c_V, s, None if x0 is None else x0[i])
-           for i, f in enumerate(cfg.friction_scales)]
-    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    rows = cost_models(model, cfg)[0]
+    out = [_start_state(mi, R_mm, u_c_V, s, None if x0 is None else x0[i])
+           for i, mi in enumerate(rows)]
+    width = max(o[0].shape[0] for o in out)
+    x = np.zeros((len(out), width))          # a rigid row of a pre-sliding cost: z unused
+    for i, o in enumerate(out):
+        x[i, :o[0].shape[0]] = o[0]
+    return x, np.array([o[1] for o in out])
 
 
 def _start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
@@ -385,7 +392,8 @@ def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisM
     (k·m, 4) ndarray
         Entry after entry, each an (m, 4) block.
     """
-    fps = Predictor.from_model(model, cfg).fps
+    pred = Predictor.from_model(model, cfg)
+    fps = pred.fps
     if held_V is not None:
         dc = np.asarray(held_V, dtype=float)
     else:
@@ -400,7 +408,7 @@ def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisM
             b = np.zeros((fps.shape[0], 4))
             b[:, 0] = b[:, 3] = R_mm[s - 1]
             b[:, 2] = e * dc
-            blocks.append(b)
+            blocks.append(pred.states(b))     # with pre-sliding, the bristle holding q
     return np.concatenate(blocks)
 
 
@@ -461,6 +469,12 @@ def compensate(reference: Reference, machine: Machine, *,
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     cfg = machine.nmpfp
     models = machine_models(machine)
+    if solver == "clarabel" and any(Predictor.from_model(m, cfg).state_width > 4
+                                    for m in models):
+        # its banded tangent-linear constraints carry the rigid stick only
+        raise ValueError("the clarabel subproblem has no pre-sliding state; with "
+                         "friction.presliding_um or nmpfp.presliding_scenarios_um use "
+                         f"{', '.join(x for x in SOLVERS if x != 'clarabel')}")
     R = np.asarray(reference.position_mm, dtype=float)
     n = R.shape[0]
     if target_offset_mm is not None and np.shape(target_offset_mm) != (n, 3):
@@ -542,8 +556,8 @@ def compensate(reference: Reference, machine: Machine, *,
             nom = Predictor.from_model(m, cfg).nominal
             for (s, e), t in zip(split_at_rests(R[:, j], cfg),
                                  [t for t in tasks if t[4] == j]):
-                xs = xn if s == 0 else t[7][_nominal_scenario(scen) * len(cfg.friction_scales)
-                                            + nom]
+                xs = xn if s == 0 else t[7][_nominal_scenario(scen)
+                                            * Predictor.from_model(m, cfg).n_models + nom]
                 p0[s:e] = simulate_axis(m, R[s:e, j], x0=xs).position_mm
                 p1[s:e] = simulate_axis(m, R[s:e, j], u_c[s:e, j], x0=xs).position_mm
         else:
