@@ -38,13 +38,25 @@ averaged out. Its uncertainty is the standard error of J over the separate
 acceleration ramps. A joint (J, B) solve of the same equation is reported as a check of
 the steady-state B.
 
+*Pre-sliding* (:func:`fit_presliding`, the plan's reversal test). Held at rest between
++a and −a, a sticking drive's table sits where its pre-sliding spring holds the control
+signal, so each reversal (dwells at +a, −a, +a, −a) gives the stiffness k = ΔU/ΔP from the
+means of the control signal and of the measured position over the second half of each
+dwell, combined as (x₀ − 3x₁ + 3x₂ − x₃)/4, which cancels a linear drift (creep under the
+encoder's dither). The travel at the static level, ``friction.presliding_um`` of the
+machine file (:func:`postproc.drive.friction.creep`), is d̄_s/k, d̄_s the mean of the
+fitted d_s⁺ and |d_s⁻|: the median over the reversals whose swing ΔU stays below d̄_s (in
+pre-sliding) and whose ΔP is at least ``presliding_min_um`` (resolved). A drive whose
+table does not follow (ΔP below that at every swing below d̄_s, or of the wrong sign) is
+rigid at this resolution: 0.
+
 Units: mm, s, rad, V, N·m, kg·m².
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.optimize
@@ -52,6 +64,7 @@ import scipy.signal
 
 from postproc.identify.log import IdentLog, LogFileError
 from postproc.config import AXIS_NAMES, Machine, StribeckParams
+from postproc.config.machine import presliding_max_um
 from postproc.drive.friction import sliding_branch, sliding_friction
 
 
@@ -93,6 +106,12 @@ class FitSettings:
     spread_outlier : float
         A window whose control signal has this many times the median rms about its mean
         is rejected (limit cycle).
+    presliding_min_dwell_s : float
+        Shortest still stretch of the commanded position used by the reversal test.
+    presliding_max_um : float
+        Largest reversal amplitude read as a pre-sliding test (µm).
+    presliding_min_um : float
+        Smallest position swing ΔP that resolves a stiffness (µm; the encoder's counts).
     """
 
     min_duration_s: float = 2.0
@@ -110,6 +129,9 @@ class FitSettings:
     sigma_floor_V: float = 2e-4
     sigma_outlier: float = 8.0
     spread_outlier: float = 3.0
+    presliding_min_dwell_s: float = 0.8
+    presliding_max_um: float = 10.0
+    presliding_min_um: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -150,6 +172,9 @@ class AxisIdentification:
     B_accel_kg_m2_per_s: float             # joint (J, B) solve, a check
     breakaway_V: tuple[float, float]       # median break-away u (+, -), a check; NaN if none
     notes: tuple[str, ...] = field(default_factory=tuple)
+    # the reversal test (fit_presliding): (amplitude µm, ΔP µm, ΔU V) per reversal found;
+    # the travel is friction.presliding_um (0: rigid, or no reversal test in the log)
+    reversals: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -581,6 +606,66 @@ def breakaway_levels(log: IdentLog, j: int, omega_zero_rad_s: float, rg_mm_per_r
     return tuple(float(np.median(o)) if o else float("nan") for o in out)
 
 
+# --------------------------------------------------------------------------- pre-sliding
+def reversal_swings(log: IdentLog, j: int, settings: FitSettings = FitSettings()
+                    ) -> list[tuple[float, float, float]]:
+    """The reversals at rest of axis ``j``: (amplitude µm, ΔP µm, ΔU V) each.
+
+    A reversal is four consecutive still stretches of the commanded position (each at
+    least ``presliding_min_dwell_s``) at c + a, c − a, c + a, c − a, 0 < a ≤
+    ``presliding_max_um``; ΔP and ΔU are the drift-free combinations of the measured
+    position's and the control signal's means over each stretch's second half.
+    """
+    dt = log.sample_period_s
+    cmd, meas, u = log.cmd_mm[:, j], log.meas_mm[:, j], log.u_V[:, j]
+    v, _ = commanded_motion(cmd, dt)
+    n_min = int(round(settings.presliding_min_dwell_s / dt))
+    still = [(s, e) for s, e in _runs(np.abs(v) <= 1e-9) if e - s >= n_min]
+    lv = np.array([cmd[(s + e) // 2] for s, e in still])
+    mp = np.array([meas[(s + e) // 2:e].mean() for s, e in still])
+    mu = np.array([u[(s + e) // 2:e].mean() for s, e in still])
+    out = []
+    i = 0
+    a_max = settings.presliding_max_um * 1e-3
+    while i + 4 <= len(still):
+        L = lv[i:i + 4]
+        a = 0.5 * (L[0] - L[1])
+        if (a != 0.0 and abs(a) <= a_max and abs(L[2] - L[0]) < 1e-9 and abs(L[3] - L[1]) < 1e-9):
+            w = np.array([1.0, -3.0, 3.0, -1.0]) / 4.0
+            sgn = math.copysign(1.0, a)
+            out.append((abs(a) * 1e3, sgn * float(w @ mp[i:i + 4]) * 1e3,
+                        sgn * float(w @ mu[i:i + 4])))
+            i += 4
+        else:
+            i += 1
+    return out
+
+
+def fit_presliding(swings: list[tuple[float, float, float]], ds_mean_V: float,
+                   settings: FitSettings = FitSettings()) -> tuple[float, int]:
+    """The pre-sliding travel at the static level (µm) from :func:`reversal_swings`.
+
+    Parameters
+    ----------
+    swings : list of (amplitude µm, ΔP µm, ΔU V)
+    ds_mean_V : float
+        Mean static level d̄_s of the axis (V).
+    settings : FitSettings
+
+    Returns
+    -------
+    travel_um, n_used : float, int
+        The median of d̄_s·ΔP/ΔU over the reversals in pre-sliding (ΔU below d̄_s) that
+        resolve a swing (ΔP ≥ ``presliding_min_um``, ΔU > 0); 0 and 0 when none does (a
+        drive rigid at this resolution, or no reversal in the log).
+    """
+    vals = [ds_mean_V * dp / du for _, dp, du in swings
+            if 0.0 < du <= ds_mean_V and dp >= settings.presliding_min_um]
+    if not vals:
+        return 0.0, 0
+    return float(np.median(vals)), len(vals)
+
+
 # --------------------------------------------------------------------------- driver
 def identify_axis(log: IdentLog, machine: Machine, name: str,
                   settings: FitSettings = FitSettings()) -> AxisIdentification:
@@ -667,13 +752,23 @@ def identify_axis(log: IdentLog, machine: Machine, name: str,
              "omega1_neg_rad_s": sd_n[2], "omega2_neg_rad_s": sd_n[3],
              "B_kg_m2_per_s": sd_p[4] * KaKt, "J_kg_m2": sJ}
     res = fit.residual_V
+    swings = reversal_swings(log, j, settings)
+    if swings:
+        travel, n_used = fit_presliding(swings, 0.5 * (dsp + dsn), settings)
+        travel = min(travel, presliding_max_um(ax, machine.sample_period_s))
+        friction = replace(friction, presliding_um=float(f"{travel:.3g}"))
+        if n_used == 0:
+            notes.append(f"reversal test: the table did not follow {len(swings)} reversal(s) "
+                         f"below the static level by {settings.presliding_min_um:g} µm: rigid "
+                         "stick (presliding_um 0)")
     return AxisIdentification(
         name=name, friction=friction, J_kg_m2=J, B_kg_m2_per_s=B,
         sigma={k: float(v) for k, v in sigma.items()}, tied=fit.tied, steady=pts,
         steady_residual_rms_V=float(np.sqrt(np.mean(res**2))),
         steady_residual_max_V=float(np.max(np.abs(res))), J_residual_rms_Nm=J_rms,
         n_ramps=n_ramps, B_accel_kg_m2_per_s=B2,
-        breakaway_V=breakaway_levels(log, j, w0, rg), notes=tuple(notes))
+        breakaway_V=breakaway_levels(log, j, w0, rg), notes=tuple(notes),
+        reversals=tuple(swings))
 
 
 def identify(log: IdentLog, machine: Machine, axes: tuple[str, ...] | None = None,

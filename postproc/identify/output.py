@@ -3,7 +3,7 @@
 The machine file is the given one with, per identified axis, ``servo.J_kg_m2``,
 ``servo.B_kg_m2_per_s`` and the eight Stribeck values of ``friction`` replaced
 (``omega_zero_rad_s``, Ω_ω, is kept: it is a threshold of the model, not a property the
-log can show). Everything else is kept as it was, but the YAML comments of the given
+log can show), and ``friction.presliding_um`` when the log holds the reversal test. Everything else is kept as it was, but the YAML comments of the given
 file are not (the file is re-emitted from its data); a header comment says where the
 values came from. It is validated with :func:`postproc.config.parse_machine` before it
 is written, and written through a temporary file and a rename.
@@ -52,6 +52,9 @@ def identified_data(machine: Machine, ident: Identification) -> dict:
             axis["servo"][k] = float(f"{_value(a, k):.6g}")
         for k in FRICTION_KEYS:
             axis["friction"][k] = float(f"{_value(a, k):.6g}")
+        if a.reversals:
+            # the reversal test ran: its travel (0: rigid) is the optimiser's pre-sliding
+            axis["friction"]["presliding_um"] = float(a.friction.presliding_um)
     parse_machine(data, f"identified {machine.source}")
     return data
 
@@ -99,6 +102,10 @@ def report_dict(machine: Machine, ident: Identification) -> dict:
             "inertia_fit": {"ramps": a.n_ramps, "residual_rms_Nm": a.J_residual_rms_Nm,
                             "B_joint_kg_m2_per_s": a.B_accel_kg_m2_per_s},
             "breakaway_V": {"pos": a.breakaway_V[0], "neg": a.breakaway_V[1]},
+            "presliding": {"travel_um": float(a.friction.presliding_um),
+                           "prior_um": float(prior.friction.presliding_um),
+                           "reversals": [{"amplitude_um": r[0], "dP_um": r[1], "dU_V": r[2]}
+                                         for r in a.reversals]},
             "notes": list(a.notes),
         }
     return out
@@ -130,6 +137,12 @@ def format_table(machine: Machine, ident: Identification) -> str:
                      f"break-away u {a.breakaway_V[0]:+.4g} / {a.breakaway_V[1]:+.4g} V; "
                      f"Ω₁ = Ω₂ kept: +{'yes' if a.tied[0] else 'no'} "
                      f"-{'yes' if a.tied[1] else 'no'}")
+        if a.reversals:
+            lines.append(f"  pre-sliding: {a.friction.presliding_um:.3g} µm at the static level "
+                         f"(prior {prior.friction.presliding_um:.3g}) from "
+                         f"{len(a.reversals)} reversals at rest (a µm: ΔP µm / ΔU V "
+                         + ", ".join(f"{r[0]:.2g}: {r[1]:.3g} / {r[2]:.3g}" for r in a.reversals)
+                         + ")")
         for n in a.notes:
             lines.append(f"  note: {n}")
     return "\n".join(lines)

@@ -11,7 +11,12 @@ One axis moves at a time, the others wait at their start position. Each axis run
    the fast speeds, as far as the travel allows) so the velocity-loop integrator settles
    before the measured part;
 2. *acceleration passes*: short moves at the acceleration limit, reaching a speed well
-   above the Stribeck region, for J (and a check of B) from the rigid-body eq. (1).
+   above the Stribeck region, for J (and a check of B) from the rigid-body eq. (1);
+3. *reversals at rest* (pre-sliding, :func:`postproc.identify.fit.fit_presliding`): at
+   the start position, for each amplitude a of ``reversal_um`` (µm, far below any
+   break-away travel of a stiff drive), steps +a, −a, +a, −a, 0 at a slow feed, each held
+   ``reversal_dwell_s``: the drive sticks, the table creeps by its pre-sliding spring, and
+   the held control signal against the measured position gives the stiffness.
 
 A ``G4`` dwell follows every pass. Positions stay inside the travel
 (``limits.travel_mm`` minus a margin), speeds inside ``min(limits.velocity_mm_s,
@@ -46,6 +51,7 @@ from postproc.config import AXIS_NAMES, Machine, parse_machine
 
 CRUISE = "cruise"
 ACCEL = "accel"
+REVERSAL = "reversal"
 
 # Rounding of the G-code words; the internal reference uses the rounded values too,
 # so both forms describe the same motion.
@@ -85,6 +91,12 @@ class PlanSettings:
     speed_cap_mm_s : float or None
         Upper bound on every pass' speed beside the axis limits (see
         :func:`axis_speed_limit_mm_s`).
+    reversal_um : tuple of float
+        Amplitudes of the reversal test at rest, µm (empty: no reversal test).
+    reversal_dwell_s : float
+        Hold after each step of the reversal test.
+    reversal_feed_mm_s : float
+        Feed of its steps.
     """
 
     n_speeds: int = 20
@@ -100,6 +112,9 @@ class PlanSettings:
     accel_cruise_s: float = 0.1
     margin_fraction: float = 0.05
     speed_cap_mm_s: float | None = None
+    reversal_um: tuple[float, ...] = (0.2, 0.4, 0.8, 1.6)
+    reversal_dwell_s: float = 1.5
+    reversal_feed_mm_s: float = 1.0 / 60.0
 
 
 @dataclass(frozen=True)
@@ -107,7 +122,7 @@ class Pass:
     """One single-axis G1 move followed by a dwell."""
 
     axis: int                 # 0, 1, 2 for X, Y, Z
-    kind: str                 # CRUISE or ACCEL
+    kind: str                 # CRUISE, ACCEL or REVERSAL
     start_mm: float
     end_mm: float
     feed_mm_s: float          # programmed speed (already rounded as in the G-code)
@@ -232,6 +247,15 @@ def make_plan(machine: Machine, settings: PlanSettings = PlanSettings(),
         for _ in range(s.n_accel):
             passes.append(Pass(j, ACCEL, start[j], end, v, s.dwell_s))
             passes.append(Pass(j, ACCEL, end, start[j], v, s.dwell_s))
+        # pre-sliding: +a, -a, +a, -a, back, each held (the drive sticks throughout)
+        f = _round_feed(s.reversal_feed_mm_s)
+        for a_um in s.reversal_um:
+            a = a_um * 1e-3
+            levels = [_round_pos(start[j] + c * a) for c in (1.0, -1.0, 1.0, -1.0)] + [start[j]]
+            prev = start[j]
+            for lv in levels:
+                passes.append(Pass(j, REVERSAL, prev, lv, f, s.reversal_dwell_s))
+                prev = lv
     return IdentPlan(machine=machine.name, sample_period_s=machine.sample_period_s,
                      start_mm=start, passes=tuple(passes), speeds_rad_s=speeds,
                      acceleration_mm_s2=acc, jerk_mm_s3=jerk)
@@ -315,7 +339,8 @@ def write_gcode(plan: IdentPlan, *, duration_s: float | None = None,
     lines = [
         f"(postproc identify --plan: identification program for machine '{plan.machine}')",
         "(one axis at a time: constant-velocity passes at a ladder of speeds in both)",
-        "(directions, then acceleration passes. Clear the whole travel before running.)",
+        "(directions, then acceleration passes, then steps of a few tenths of a micron)",
+        "(at rest, pre-sliding. Clear the whole travel before running.)",
         "(RUN: feeds up to "
         f"{top * 60:.{FEED_DECIMALS}f} mm/min: raise the feed limit to {top:.3f} mm/s for "
         "this run)",
