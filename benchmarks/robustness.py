@@ -11,6 +11,12 @@ methods (``tefc``, ``lfc``) are stepped inside each plant's loop. It prints, per
 and moving axis, the max tracking error of every method, NMPFP's reduction against ``none``
 and whether the issue-14 target holds there (≥ 70 % and below every baseline).
 
+``--presliding UM`` sets every axis' ``friction.presliding_um`` of the machine (the optimiser's
+pre-sliding branch, :func:`postproc.drive.friction.creep`; the baselines do not read it);
+``--presliding true`` plans NMPFP once per plant with the plant's own travel at the static
+level (:func:`plant_presliding_um`: the static level over the initial pre-sliding stiffness,
+what a perfect reversal test would find; 0 for a Stribeck plant).
+
 ``--cache DIR`` keeps each NMPFP table in ``DIR`` (keyed by the reference, the machine's axes
 and its ``nmpfp`` settings), so a second run on other plants does not solve again;
 ``--nmpfp KEY=VALUE`` overrides a setting of the machine file's ``nmpfp`` section (to
@@ -76,6 +82,33 @@ def with_nmpfp(machine: Machine, overrides: list[str]) -> Machine:
         v = _parse_value(val)
         values[key] = tuple(v) if isinstance(v, list) else v
     return dataclasses.replace(machine, nmpfp=dataclasses.replace(machine.nmpfp, **values))
+
+
+def with_presliding(machine: Machine, travel_um) -> Machine:
+    """The machine with ``friction.presliding_um`` of each axis set (a number or 3 numbers)."""
+    t = np.broadcast_to(np.asarray(travel_um, dtype=float), (3,))
+    axes = tuple(dataclasses.replace(a, friction=dataclasses.replace(
+        a.friction, presliding_um=float(v))) for a, v in zip(machine.axes, t))
+    return dataclasses.replace(machine, axes=axes)
+
+
+def plant_presliding_um(plant, machine: Machine) -> tuple[float, float, float]:
+    """Each axis' pre-sliding travel at the static level on ``plant``, µm: the mean static
+    level (× the plant's friction scale) over the initial stiffness (LuGre σ0, Maxwell-slip
+    Σ k_i) times r_g; 0 for a Stribeck plant (a rigid stick)."""
+    out = []
+    for a, pa in zip(machine.axes, plant.axes):
+        f = a.friction
+        ds = 0.5 * (abs(f.ds_pos_V) + abs(f.ds_neg_V)) * pa.friction_scale
+        if pa.lugre is not None:
+            k = pa.lugre.sigma0_V_per_rad
+        elif pa.maxwell_slip is not None:
+            k = float(sum(pa.maxwell_slip.stiffness_V_per_rad))
+        else:
+            out.append(0.0)
+            continue
+        out.append(ds / k * a.servo.rg_mm_per_rad * 1e3)
+    return tuple(out)
 
 
 def _cache_key(reference, machine: Machine, name: str) -> str:
@@ -262,6 +295,9 @@ def main(argv=None) -> None:
     ap.add_argument("--machine", type=Path, default=ROOT / "machines" / "mill.yaml")
     ap.add_argument("--nmpfp", action="append", default=[], metavar="KEY=VALUE",
                     help="override an nmpfp setting of the machine file (may be repeated)")
+    ap.add_argument("--presliding", default=None, metavar="UM|true",
+                    help="the optimiser's pre-sliding travel (µm, every axis), or 'true': "
+                         "each plant's own, NMPFP planned per plant")
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping the NMPFP tables")
     ap.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     ap.add_argument("--diagnose", action="store_true",
@@ -271,6 +307,9 @@ def main(argv=None) -> None:
                     help="a tiny program on one plant, for CI: checks the benchmark runs")
     args = ap.parse_args(argv)
     machine = with_nmpfp(load_machine(args.machine), args.nmpfp)
+    per_plant = args.presliding == "true"
+    if args.presliding is not None and not per_plant:
+        machine = with_presliding(machine, float(args.presliding))
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     for m in methods:
         if m not in METHODS:
@@ -295,6 +334,19 @@ def main(argv=None) -> None:
                 for plant in plants:
                     print(f" {plant.name}:")
                     start_report(reference, machine, plant, plan.u_c_V)
+                continue
+            if per_plant:
+                res = None
+                for plant in plants:
+                    t = plant_presliding_um(plant, machine)
+                    print(f" {plant.name}: presliding_um {', '.join(f'{v:.2f}' for v in t)}")
+                    r = measure_part(reference, with_presliding(machine, t), [plant], methods,
+                                     args.cache)
+                    if res is None:
+                        res = r
+                    else:
+                        res["plants"].update(r["plants"])
+                results[part] = res
                 continue
             results[part] = measure_part(reference, machine, plants, methods, args.cache)
     print(format_table(results, methods), end="")

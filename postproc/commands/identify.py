@@ -64,6 +64,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--feed-max", type=float, default=None, metavar="MM_S",
                    help="fit: motion.feed_max_mm_s of the fitted machine file (default: the "
                         "given file's, unless it was raised for the identification run)")
+    p.add_argument("--presliding", action="store_true",
+                   help="fit: write the reversal test's pre-sliding travel into the machine "
+                        "file (friction.presliding_um, the optimiser's optional pre-sliding "
+                        "branch); default: reported only")
     p.add_argument("--axes", default=None,
                    help="comma-separated axes (default: all for --plan, those in the log "
                         "otherwise)")
@@ -170,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
 
     def files(staging: Path) -> list[Path]:
         names = [staging / p.name for p in (out, png, report)]
-        write_machine_file(names[0], machine, ident)
+        write_machine_file(names[0], machine, ident, args.presliding)
         plot_stribeck(names[1], machine, ident)
         write_report(names[2], machine, ident)
         return names

@@ -186,6 +186,10 @@ class NmpfpConfig:
     # a design robust to a stick band from rigid (0) to soft without identifying it. Empty:
     # the machine file's own axes.<a>.friction.presliding_um.
     presliding_scenarios_um: tuple[float, ...] = ()
+    # Where the pre-sliding models serve: "cost" (the windows predict with them) or "rest"
+    # (the windows plan with the rigid stick; pre-sliding sets only the model's state where
+    # a chunk starts after a long rest, and the predicted errors).
+    presliding_in: str = "cost"
 
 
 @dataclass(frozen=True)
@@ -413,6 +417,7 @@ def _nmpfp(s: Section) -> NmpfpConfig:
         start_scenarios=_start_scenarios(s, "start_scenarios"),
         start_held=s.choice("start_held", ("coulomb", "stop"), "coulomb"),
         presliding_scenarios_um=_presliding_scenarios(s, "presliding_scenarios_um"),
+        presliding_in=s.choice("presliding_in", ("cost", "rest"), "cost"),
     )
     check(n.friction_scales_levels in ("all", "static"), "must be 'all' or 'static'", s.file,
            s.key("friction_scales_levels"), n.friction_scales_levels)

@@ -13,9 +13,9 @@ break-away level the table creeps elastically (LuGre's bristles, Maxwell-slip's 
 by the pre-sliding travel at the static level. The model reads the stick band as a
 quasi-static elasto-plastic spring of stiffness k (V per mm of table travel): the bristle
 mode (hundreds of Hz) settles within a period, so the table sits where the spring holds the
-friction the stick band balances, z = d/k (mm), and :func:`creep` moves it by the change of
-z while the drive sticks. Sliding, z follows d too (the bristles at their steady deflection)
-but moves nothing. Under the held drive signal of a rest the integrator then closes the
+drive signal the stick band balances, z = clip(u_a)/k (mm), and :func:`creep` moves it by
+the change of z while the drive sticks. Sliding, z = d/k (the bristles at their steady
+deflection) and it moves nothing. Under the held drive signal of a rest the integrator then closes the
 stop error through the spring instead of winding up against a rigid stick.
 
 The law is written here once in each of the forms the code needs:
@@ -134,15 +134,25 @@ def presliding(fp) -> bool:
 
 
 @jitable
-def creep(w: float, d: float, z: float, fp) -> tuple[float, float]:
-    """Pre-sliding over one period: the table's elastic travel ΔP (mm) and the bristle z' (mm).
+def creep(w: float, ua: float, d: float, z: float, fp) -> tuple[float, float, float, float]:
+    """Pre-sliding over one period: ΔP, z' (mm) and the tangent ∂z'/∂u_a, ∂z'/∂d (1/(V/mm)).
 
-    z' = d/k, d the friction of the period (:func:`stribeck_scalar`) and k = ``fp[10]``
-    (V/mm, > 0: call only when :func:`presliding`); ΔP = z' − z while the drive sticks
-    (|ω| ≤ Ω_ω), else 0. The tangent: δz' = δd/k, δΔP = δz' − δz while sticking.
+    k = ``fp[10]`` (V/mm, > 0: call only when :func:`presliding`). While the stick branch
+    holds the drive (|ω| ≤ Ω_ω and u_a + k_s ω inside the static levels) the spring holds
+    the static balance, z' = clip(u_a, d_s⁻, d_s⁺)/k, and the table moves with it,
+    ΔP = z' − z; Karnopp's momentum term k_s ω (the impulse that stops the drive within the
+    period) is no load on the spring. Sliding, or slipping at the static level inside the
+    band, z' = d/k (the bristles at their steady deflection) and ΔP = 0.
     """
-    zn = d / fp[10]
-    return (zn - z if sticking(w, fp) else 0.0), zn
+    inv_k = 1.0 / fp[10]
+    if sticking(w, fp):
+        held = ua + fp[9] * w
+        if fp[1] < held < fp[0]:
+            # stuck (the stick branch holds the drive): the spring takes the static balance
+            zn = (fp[1] if ua <= fp[1] else (fp[0] if ua >= fp[0] else ua)) * inv_k
+            return zn - z, zn, (inv_k if fp[1] < ua < fp[0] else 0.0), 0.0
+    # sliding, or slipping at the static level inside the band
+    return 0.0, d * inv_k, 0.0, inv_k
 
 
 # --------------------------------------------------------------------------- vector form

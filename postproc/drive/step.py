@@ -147,7 +147,7 @@ def _simulate_impl(S, fp, friction, R, uc, x0, P_out, w_out, u_out, d_out, q_out
         r = R[k]
         u, dk, n_p, n_w, n_q = step(S, fp, friction, x_p, x_w, x_q, x_r, r, uc[k])
         if presl:
-            dp, x_z = creep(x_w, dk, x_z, fp)
+            dp, x_z, _, _ = creep(x_w, u + uc[k], dk, x_z, fp)
             n_p += dp
             z_out[k] = x_z
         P_out[k] = x_p

@@ -3,7 +3,7 @@
 The machine file is the given one with, per identified axis, ``servo.J_kg_m2``,
 ``servo.B_kg_m2_per_s`` and the eight Stribeck values of ``friction`` replaced
 (``omega_zero_rad_s``, Ω_ω, is kept: it is a threshold of the model, not a property the
-log can show), and ``friction.presliding_um`` when the log holds the reversal test. Everything else is kept as it was, but the YAML comments of the given
+log can show), and, on request, ``friction.presliding_um`` from the reversal test. Everything else is kept as it was, but the YAML comments of the given
 file are not (the file is re-emitted from its data); a header comment says where the
 values came from. It is validated with :func:`postproc.config.parse_machine` before it
 is written, and written through a temporary file and a rename.
@@ -31,7 +31,7 @@ def _value(a: AxisIdentification, key: str) -> float:
     return float(getattr(a.friction, key))
 
 
-def identified_data(machine: Machine, ident: Identification) -> dict:
+def identified_data(machine: Machine, ident: Identification, presliding: bool = False) -> dict:
     """The machine file's data with the identified values in place (a deep copy).
 
     Parameters
@@ -39,6 +39,10 @@ def identified_data(machine: Machine, ident: Identification) -> dict:
     machine : Machine
         The given machine file (its ``raw`` data is copied).
     ident : Identification
+    presliding : bool
+        Also write the reversal test's travel as ``friction.presliding_um`` (the
+        optimiser's optional pre-sliding branch) on the axes whose log held the test;
+        otherwise it is only reported.
 
     Returns
     -------
@@ -52,14 +56,15 @@ def identified_data(machine: Machine, ident: Identification) -> dict:
             axis["servo"][k] = float(f"{_value(a, k):.6g}")
         for k in FRICTION_KEYS:
             axis["friction"][k] = float(f"{_value(a, k):.6g}")
-        if a.reversals:
+        if presliding and a.reversals:
             # the reversal test ran: its travel (0: rigid) is the optimiser's pre-sliding
             axis["friction"]["presliding_um"] = float(a.friction.presliding_um)
     parse_machine(data, f"identified {machine.source}")
     return data
 
 
-def write_machine_file(path: str | Path, machine: Machine, ident: Identification) -> None:
+def write_machine_file(path: str | Path, machine: Machine, ident: Identification,
+                       presliding: bool = False) -> None:
     """Write the identified machine file (validated, atomically).
 
     Parameters
@@ -67,8 +72,10 @@ def write_machine_file(path: str | Path, machine: Machine, ident: Identification
     path : str or Path
     machine : Machine
     ident : Identification
+    presliding : bool
+        As :func:`identified_data`.
     """
-    data = identified_data(machine, ident)
+    data = identified_data(machine, ident, presliding)
     axes = ", ".join(a.name for a in ident.axes)
     header = (f"# Written by 'postproc identify' from {Path(ident.log).name} and "
               f"{Path(machine.source).name}.\n"

@@ -341,7 +341,7 @@ def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np
     """:func:`_start_state` of every friction model of the cost
     (:func:`postproc.nmpfp.predict.cost_models`), (m, 4) (or (m, 5) with pre-sliding) and
     (m,); ``x0``: (m, 4) states at sample 0, at rest by default."""
-    rows = cost_models(model, cfg)[0]
+    rows = cost_models(model, cfg, rest=True)[0]
     out = [_start_state(mi, R_mm, u_c_V, s, None if x0 is None else x0[i])
            for i, mi in enumerate(rows)]
     width = max(o[0].shape[0] for o in out)

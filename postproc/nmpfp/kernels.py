@@ -35,7 +35,6 @@ def _rollout_impl(M, fp, R, uc0, du, x0, P_out, G_out, want_jac, x_end, dd_out):
     # pre-sliding: the bristle z (mm) is the state's fifth entry (postproc.drive.friction.creep)
     presl = presliding(fp)
     x_z = x0[4] if presl else 0.0
-    inv_k = 1.0 / fp[10] if presl else 0.0
     uc = uc0
     # state sensitivities ∂(P, ω, q, z)/∂Δu_c(j); ∂R(k-1)/∂Δu = 0, ∂u_c(k+i)/∂Δu_c(j) = [j < i]
     sp = np.zeros(n_c)
@@ -48,9 +47,11 @@ def _rollout_impl(M, fp, R, uc0, du, x0, P_out, G_out, want_jac, x_end, dd_out):
         dk, dd_w, dd_u = stribeck_derivatives(x_w, ua, fp)                  # eq. (7)
         n_p_, n_w, n_q = advance(S, x_p, x_w, x_q, x_r, r, uc - dk)         # eq. (6)
         stuck = False
+        gz_u = 0.0
+        gz_d = 0.0
         if presl:
-            stuck = sticking(x_w, fp)
-            dp, x_z = creep(x_w, dk, x_z, fp)
+            dp, x_z, gz_u, gz_d = creep(x_w, ua, dk, x_z, fp)
+            stuck = gz_d == 0.0          # the spring moves the table (postproc.drive.friction)
             n_p_ += dp
         if want_jac:
             dd_out[i, 0] = dd_w
@@ -63,7 +64,7 @@ def _rollout_impl(M, fp, R, uc0, du, x0, P_out, G_out, want_jac, x_end, dd_out):
                 dv = ducj - ddk
                 p_, w_, q_ = tangent_advance(S, sp[j], sw[j], sq[j], dv)
                 if presl:
-                    z_ = ddk * inv_k
+                    z_ = gz_u * dua + gz_d * ddk
                     if stuck:
                         p_ += z_ - sz[j]
                     sz[j] = z_

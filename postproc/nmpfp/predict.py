@@ -75,16 +75,24 @@ from postproc.drive.step import at_rest_state
 from postproc.nmpfp import kernels
 
 
-def cost_models(model: AxisModel, cfg: NmpfpConfig) -> tuple[list[AxisModel], int]:
+def cost_models(model: AxisModel, cfg: NmpfpConfig, rest: bool = False
+                ) -> tuple[list[AxisModel], int]:
     """The axis model behind every friction row of the cost, and the nominal row.
 
     Rows are ``cfg.friction_scales`` (eq. 7's levels × s) times the pre-sliding travels of
     ``cfg.presliding_scenarios_um`` (:func:`postproc.drive.friction.creep`; empty: the
     machine file's own ``friction.presliding_um``), scale after scale. The nominal row is
-    the scale nearest 1 with the travel nearest the machine file's.
+    the scale nearest 1 with the travel nearest the machine file's. With
+    ``cfg.presliding_in == "rest"`` the windows' rows are rigid, and the travels serve only
+    the states where chunks start after a rest (``rest=True``: those rows).
     """
     static = cfg.friction_scales_levels == "static"
     travels = cfg.presliding_scenarios_um or (model.friction.presliding_um,)
+    if cfg.presliding_in == "rest" and not rest:
+        out = [replace(model, friction=replace(model.friction.scaled(f, static),
+                                               presliding_um=0.0))
+               for f in cfg.friction_scales for _ in travels]
+        return out, cost_models(model, cfg, True)[1]
     out = [replace(model, friction=replace(model.friction.scaled(f, static), presliding_um=t))
            if t != model.friction.presliding_um else
            replace(model, friction=model.friction.scaled(f, static))
@@ -200,7 +208,7 @@ class Predictor:
         x0 = np.asarray(x0, dtype=float)
         x = np.tile(x0, (self.n_models, 1)) if x0.ndim == 1 else x0
         if x.shape[1] >= self.state_width:
-            return x
+            return x[:, :self.state_width]   # a rest state's bristle, for rigid rows
         out = np.zeros((x.shape[0], self.state_width))
         for i in range(x.shape[0]):
             out[i, :x.shape[1]] = x[i]
@@ -212,7 +220,8 @@ class Predictor:
         """The nominal model's state (:attr:`state_width`) out of a (4,) or (m, 4) ``x0``."""
         x0 = np.asarray(x0, dtype=float)
         x = x0 if x0.ndim == 1 else x0[self.nominal]
-        return x if x.shape[0] >= self.state_width else self.states(x)[self.nominal]
+        return x[:self.state_width] if x.shape[0] >= self.state_width else \
+            self.states(x)[self.nominal]
 
     def advance(self, x: np.ndarray, uc0_V: float, R_mm: np.ndarray, du_V: np.ndarray,
                 x_out: np.ndarray) -> None:

@@ -42,7 +42,7 @@ def test_a_push_below_break_away_creeps_by_the_spring(mill, travel_um):
     r = simulate_axis(m, np.zeros(n), uc)
     assert np.all(r.position_mm[:101] == 0.0)
     assert r.position_mm[101] == pytest.approx(0.3 / k, rel=1e-12)
-    np.testing.assert_allclose(r.bristle_mm[100:], r.friction_V[100:] / k, rtol=1e-12)
+    np.testing.assert_allclose(r.bristle_mm[100:], (r.u_V + uc)[100:] / k, rtol=1e-12)
     assert np.all(np.abs(r.omega_rad_s) < 1e-12)        # it creeps, it does not slide
 
 

@@ -86,9 +86,9 @@ def _reversal_run(mill, plant_name, axes, root):
 
 #: What the virtual CNC's LuGre plants show at rest under their own servo's dither (0.1 µm
 #: rms encoder noise through the P-PI loop): the bristles relax (LuGre's drift), so the
-#: table follows a held signal further than σ0 alone gives; the fitted travel lies between
-#: σ0's d̄_s/σ0 and this many times it.
-LUGRE_DITHER_FACTOR = 3.5
+#: table follows a held signal further than σ0 alone gives; the stated tolerance of the
+#: fitted travel is this range of multiples of σ0's d̄_s/σ0·r_g.
+LUGRE_FIT_RANGE = (0.8, 3.5)
 
 
 @pytest.mark.parametrize("plant_name", ["lugre_presliding_8um", "lugre_strict"])
@@ -103,7 +103,8 @@ def test_fit_from_a_virtual_cnc_run_of_a_lugre_plant(mill, root, plant_name):
         ds = 0.5 * (f.ds_pos_V - f.ds_neg_V) * plant.axes[j].friction_scale
         travel, n = fit_presliding(reversal_swings(log, j), ds)
         assert n >= 3
-        assert true[j] <= travel <= LUGRE_DITHER_FACTOR * true[j], (plant_name, j, travel)
+        lo, hi = LUGRE_FIT_RANGE
+        assert lo * true[j] <= travel <= hi * true[j], (plant_name, j, travel, true[j])
 
 
 def test_fit_from_a_virtual_cnc_run_of_a_rigid_plant_is_zero(mill, root):
@@ -114,7 +115,7 @@ def test_fit_from_a_virtual_cnc_run_of_a_rigid_plant_is_zero(mill, root):
     assert fit_presliding(sw, 0.5 * (f.ds_pos_V - f.ds_neg_V)) == (0.0, 0)
 
 
-def test_identified_file_carries_the_travel_only_with_a_reversal_test(mill):
+def test_identified_file_carries_the_travel_on_request_and_with_a_reversal_test(mill):
     from postproc.identify.fit import Identification
 
     class _A:          # the fields identified_data reads
@@ -126,6 +127,8 @@ def test_identified_file_carries_the_travel_only_with_a_reversal_test(mill):
     fx = dataclasses.replace(mill.axis("X").friction, presliding_um=2.5)
     ident = Identification(mill.name, "log", (_A("X", fx, ((0.2, 0.4, 0.1),)),
                                               _A("Y", mill.axis("Y").friction, ())))
-    data = identified_data(mill, ident)
+    data = identified_data(mill, ident, presliding=True)
     assert data["axes"]["X"]["friction"]["presliding_um"] == 2.5
     assert "presliding_um" not in data["axes"]["Y"]["friction"]
+    # by default the travel is reported, not written: the branch stays an option
+    assert "presliding_um" not in identified_data(mill, ident)["axes"]["X"]["friction"]

@@ -300,3 +300,26 @@ def test_axes_option_identifies_only_those_and_keeps_the_rest(roundtrip, mill, r
     got = load_machine(out)
     assert got.axis("X") == roundtrip["identified"].axis("X")
     assert got.axis("Y") == mill.axis("Y") and got.axis("Z") == mill.axis("Z")
+
+
+def test_presliding_flag_writes_the_reversal_tests_travel(chain, mill, root, tmp_path):
+    """The whole plan, its reversal test included, on the LuGre board: ``--presliding``
+    writes friction.presliding_um (the identified d̄_s over the fitted stiffness), between
+    the multiples of σ0's travel of tests/identify/test_identify_presliding.py; without
+    the flag the file has no such key (the chain's own files) and the optimiser stays rigid."""
+    from tests.identify.test_identify_presliding import LUGRE_FIT_RANGE
+
+    out = tmp_path / "lugre_presl.yaml"
+    assert main(["identify", str(chain["work"] / "lugre.csv"), "--machine",
+                 str(root / "machines" / "mill.yaml"), "-o", str(out), "--presliding"]) == 0
+    got = load_machine(out)
+    default = chain["identified"]["lugre"]
+    true = chain["true"]
+    for a in AXIS_NAMES:
+        assert default.axis(a).friction.presliding_um == 0.0
+        f = true.axis(a).friction
+        sigma0_travel_um = (0.5 * (f.ds_pos_V - f.ds_neg_V) / LUGRE[a][0]
+                            * true.axis(a).servo.rg_mm_per_rad * 1e3)
+        travel = got.axis(a).friction.presliding_um
+        lo, hi = LUGRE_FIT_RANGE
+        assert lo * sigma0_travel_um <= travel <= hi * sigma0_travel_um, (a, travel)
