@@ -50,7 +50,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -508,7 +508,12 @@ def compensate(reference: Reference, machine: Machine, *,
                 if progress is not None:
                     progress(i + 1, len(tasks))
         else:
-            futures = [executor.submit(_task, t) for t in tasks]
+            # the longest chunks first, so that no long one is left to run alone at the end;
+            # the results go back in the tasks' order (nothing depends on the workers)
+            order = sorted(range(len(tasks)), key=lambda i: -tasks[i][2].shape[0])
+            futures = [None] * len(tasks)
+            for i in order:
+                futures[i] = executor.submit(_task, tasks[i])
             for i, f in enumerate(cf.as_completed(futures)):
                 if progress is not None:
                     progress(i + 1, len(tasks))
