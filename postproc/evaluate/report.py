@@ -254,7 +254,10 @@ def job_report(comp, machine, program_path: Path, spread: Spread | None = None) 
     ref = comp.reference
     methods = {}
     for name, err in (("none", comp.error_none_um), ("nmpfp", comp.error_comp_um)):
-        methods[name] = MethodErrors.measure(ref.position_mm, ref.position_mm - err * 1e-3, err)
+        actual = err * -1e-3            # R − e·1e-3 bit for bit, one (N, 3) temporary fewer
+        actual += ref.position_mm
+        methods[name] = MethodErrors.measure(ref.position_mm, actual, err)
+        del actual
     du = np.diff(comp.u_c_V, axis=0)
     return Report(
         input=Path(program_path).name, machine=machine.name, plant="nominal",

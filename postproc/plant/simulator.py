@@ -160,8 +160,10 @@ def max_error_um(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
     """
     out = np.empty(3)
     for j, res in axis_runs(reference, machine, plant, u_c_V):
-        out[j] = np.max(np.abs((reference.position_mm[:, j] - res[0]) * 1e3))
+        e = reference.position_mm[:, j] - res[0]
         del res
+        # max |e|·1e3 is max |e·1e3| bit for bit (rounding is monotonic), one temporary fewer
+        out[j] = np.max(np.abs(e, out=e)) * 1e3
     return out
 
 
