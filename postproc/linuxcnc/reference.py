@@ -288,7 +288,7 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     Compensation
         ``stats`` holds ``segments``: each segment's solver statistics.
     """
-    from postproc.nmpfp.compensate import _start_states, compensate
+    from postproc.nmpfp.compensate import start_states, compensate
     from postproc.drive.model import machine_models, simulate
 
     if du_max_V is not None:
@@ -307,7 +307,7 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
         sub = Reference(t_s=ref.t_s[a:b] - ref.t_s[a], position_mm=ref.position_mm[a:b],
                         line=ref.line[a:b], sample_period_s=ref.sample_period_s,
                         source=ref.source)
-        x0 = np.array([_start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
+        x0 = np.array([start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
                        for j, m in enumerate(models)]) if a > 0 else None
         c = compensate(sub, machine, executor=executor, jobs=jobs, progress=progress, x0=x0)
         u_c[a:b] = c.u_c_V

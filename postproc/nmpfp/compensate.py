@@ -344,9 +344,30 @@ def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np
     return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 
-def _start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
-                  s: int, x0: np.ndarray | None = None) -> np.ndarray:
-    """The (m, 4) states of :func:`_rest_states`."""
+def start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
+                 s: int, x0: np.ndarray | None = None) -> np.ndarray:
+    """The drive's actual state at sample ``s`` under ``u_c_V``, per friction model.
+
+    Parameters
+    ----------
+    model : AxisModel
+    cfg : NmpfpConfig
+        Its ``friction_scales`` give the models.
+    R_mm : (N,) ndarray
+        The axis' reference, mm.
+    u_c_V : (N,) ndarray
+        The compensation applied so far, V.
+    s : int
+        The sample whose state is wanted (e.g. a stream segment's first).
+    x0 : (m, 4) ndarray, optional
+        States at sample 0; at rest on R(0) by default.
+
+    Returns
+    -------
+    (m, 4) ndarray
+        [P, ω, q(s-1), R(s-1)] of each friction model (:func:`_rest_states`), the ``x0``
+        that :func:`compensate` takes for a reference starting at ``s``.
+    """
     return _rest_states(model, cfg, R_mm, u_c_V, s, x0)[0]
 
 
@@ -442,7 +463,7 @@ def compensate(reference: Reference, machine: Machine, *,
     x0 : (3, m, 4) ndarray, optional
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
-        from earlier motion, :func:`_start_states`); at rest on R(0) by default.
+        from earlier motion, :func:`start_states`); at rest on R(0) by default.
     target_offset_mm : (N, 3) ndarray, optional
         Offset o added to the cost's residual, per axis (:func:`solve_chunk`); the
         reported errors stay those of the nominal model. None: eq. (14).
