@@ -334,12 +334,19 @@ def segments_uc(comp: Compensation, cref: ControllerReference) -> list[np.ndarra
 
 
 def _save(path: Path, rec: Recording) -> None:
+    """Store ``rec`` at ``path`` whole or not at all (a temporary file renamed over it);
+    a failed write (a full disk, a signal) removes its temporary file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, position_mm=rec.position_mm, bias=rec.bias, line=rec.line, gate=rec.gate,
-                 depth=rec.depth, underruns=rec.underruns, version=np.array(rec.version))
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, position_mm=rec.position_mm, bias=rec.bias, line=rec.line,
+                     gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
+                     version=np.array(rec.version))
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 def _load(path: Path, sample_period_s: float) -> Recording | None:

@@ -65,3 +65,26 @@ def test_two_writers_of_one_key_and_a_reader_never_see_a_partial_entry(tmp_path)
     assert seen, "the reader never caught an entry"
     assert float(lref._load(path, 1e-3).position_mm[0, 0]) in (1.0, 2.0)
     assert sorted(p.name for p in path.parent.iterdir()) == ["key.npz"]   # no temporaries
+
+
+def test_a_failed_store_leaves_the_old_entry_and_no_temporary(tmp_path, monkeypatch):
+    path = tmp_path / "cache" / "key.npz"
+    lref._save(path, recording(1.0))
+    calls = []
+
+    def savez_fails(f, **arrays):
+        calls.append(sorted(arrays))
+        f.write(b"PK\x03\x04 half a zip")          # part of an entry is on disk ...
+        raise OSError(28, "No space left on device")  # ... when the disk fills
+
+    monkeypatch.setattr(lref.np, "savez", savez_fails)
+    try:
+        lref._save(path, recording(2.0))
+    except OSError as exc:
+        assert exc.errno == 28
+    else:
+        raise AssertionError("the failed store was not reported")
+    assert calls                                    # the store was really attempted
+    assert sorted(p.name for p in path.parent.iterdir()) == ["key.npz"]
+    monkeypatch.undo()
+    assert float(lref._load(path, 1e-3).position_mm[0, 0]) == 1.0
