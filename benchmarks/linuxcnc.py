@@ -188,7 +188,8 @@ def main() -> None:
         t_run = time.perf_counter() - t0
         refs = {"linuxcnc": (cref.reference, compensate_segments(
                     cref, machine, jobs=args.jobs,
-                    du_max_V=options(machine)["du_max_V"]).u_c_V),
+                    du_max_V=options(machine)["du_max_V"],
+                    lag_share=options(machine)["lag_share"]).u_c_V),
                 "postproc": (planned, compensate(planned, machine, jobs=args.jobs).u_c_V)}
         for rname, (ref, uc) in refs.items():
             lag = ideal_lag(ref, machine)

@@ -268,7 +268,9 @@ def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
 def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: int = 1,
                         executor: cf.Executor | None = None,
                         progress: Callable[[int, int], None] | None = None,
-                        du_max_V: float | None = None) -> Compensation:
+                        du_max_V: float | None = None,
+                        solver: str | None = None,
+                        lag_share: float = 0.0) -> Compensation:
     """NMPFP on each stream segment alone; u_c is zero outside them.
 
     Each segment is solved as a reference of its own (u_c starts at 0, and compensate
@@ -282,14 +284,23 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     ``du_max_V`` (``controller.linuxcnc.du_max_V``) replaces the machine file's Δū for
     the stream: LinuxCNC reverses an axis under a step of acceleration (no jerk limit),
     and u_c must swing by the friction step, d_s+ − d_s−, around the reversal.
+    ``solver``: the subproblem back end (:data:`postproc.nmpfp.qp.SOLVERS`), the
+    optimiser's default when None.
+
+    ``lag_share`` (``controller.linuxcnc.lag_share``, 0 … 1): the share of the controller's
+    own friction-free lag, R − P* (eq. 9), that u_c is also asked to remove. Eq. (14) aims
+    at P* (0); LinuxCNC plans without a jerk limit, so at each step of acceleration the
+    loop itself lags R, which friction compensation aimed at P* leaves in the part; with
+    a share s the cost's target is (1 − s)·P* + s·R (``compensate(target_offset_mm=)``).
 
     Returns
     -------
     Compensation
         ``stats`` holds ``segments``: each segment's solver statistics.
     """
-    from postproc.nmpfp.compensate import start_states, compensate
-    from postproc.drive.model import machine_models, simulate
+    from postproc.nmpfp.compensate import compensate, start_states
+    from postproc.nmpfp.qp import DEFAULT_SOLVER
+    from postproc.drive.model import machine_models, simulate, simulate_axis
 
     if du_max_V is not None:
         machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_max_V)))
@@ -309,7 +320,15 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
                         source=ref.source)
         x0 = np.array([start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
                        for j, m in enumerate(models)]) if a > 0 else None
-        c = compensate(sub, machine, executor=executor, jobs=jobs, progress=progress, x0=x0)
+        offset = None
+        if lag_share:
+            # the cost's target P* − o with o = s·(P* − R), P* of the segment from rest
+            Rs = R[a:b]
+            offset = lag_share * np.stack(
+                [simulate_axis(m, Rs[:, j], friction=False).position_mm - Rs[:, j]
+                 for j, m in enumerate(models)], axis=1)
+        c = compensate(sub, machine, executor=executor, jobs=jobs, progress=progress, x0=x0,
+                       solver=solver or DEFAULT_SOLVER, target_offset_mm=offset)
         u_c[a:b] = c.u_c_V
         seg_stats.append({"start_sample": int(a), "end_sample": int(b), **c.stats})
     err_none = simulate(ref, models).error_um
@@ -392,12 +411,14 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
     opts = options(machine)
     comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
-                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"])
+                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"],
+                               lag_share=opts["lag_share"])
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
             "configuration": (f"{opts['ini']} (HAL: {opts['ini_hal']})" if opts["ini"]
                               else "simulator made from the machine file"),
             "du_max_V": opts["du_max_V"] if opts["du_max_V"] is not None
             else machine.nmpfp.du_max_V,
+            "lag_share": opts["lag_share"],
             "duration_s": round(float(cref.reference.t_s[-1]), 6),
             "planner_duration_s": round(float(planned.t_s[-1]), 6),
             "segments": cref.segments.tolist()}

@@ -40,7 +40,10 @@ they run as they are), ``log`` (false; true adds the run logger of ``postproc re
 ``<stem>.hal``: :func:`postproc.linuxcnc.hal.log_lines`) and ``log_signals`` (the
 configuration's signals it samples, patterns as ``postproc identify --hal-cmd`` takes;
 pncconf's names by default), ``du_max_V`` (the stream's Δū, V per servo period; the
-machine file's ``nmpfp.du_max_V`` by default).
+machine file's ``nmpfp.du_max_V`` by default), ``lag_share`` (0 … 1, default 1: the share
+of the servo loop's own friction-free lag, R − P*, that u_c removes besides friction; eq. 14
+is 0. LinuxCNC plans without a jerk limit, and at each step of acceleration the loop lags R
+by more than friction does: :func:`postproc.linuxcnc.reference.compensate_segments`).
 """
 
 from __future__ import annotations
@@ -80,6 +83,11 @@ def _log_signals(v: Any) -> str | None:
     return None
 
 
+def _share(v: Any) -> str | None:
+    problem = number(at_least=0.0)(v)
+    return problem or (None if v <= 1.0 else "must be at most 1")
+
+
 OPTIONS: dict[str, Option] = {
     "digital_out": Option(0, integer(at_least=0, at_most=63),
                           "motion.digital-out-NN that gates the stream, M62/M65 P number"),
@@ -102,6 +110,9 @@ OPTIONS: dict[str, Option] = {
     "du_max_V": Option(None, number(above=0.0),
                        "V per servo period, Δū of the stream (default: nmpfp.du_max_V); "
                        "LinuxCNC reverses axes under a step of acceleration"),
+    "lag_share": Option(1.0, _share,
+                        "share of the controller's own friction-free lag R - P* that u_c also "
+                        "removes (0: eq. 14 aims at P*; 1: at R); LinuxCNC steps acceleration"),
     "ini": Option("", text(), "the user's LinuxCNC INI the controller run takes its motion "
                               "settings from (relative to the machine file)"),
     "ini_hal": Option("sim", choice("sim", "user"),

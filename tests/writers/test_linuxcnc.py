@@ -699,3 +699,49 @@ def test_stream_rate_bound_option(tmp_path):
     m = _machine_with(tmp_path, "{du_max_V: 0}")
     with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.du_max_V: must be above 0"):
         linuxcnc.options(m)
+
+
+def _trapezoid_mm(dist_mm: float, v_mm_s: float, a_mm_s2: float, Ts: float) -> np.ndarray:
+    """A move as LinuxCNC plans it: constant acceleration, no jerk limit (steps of a)."""
+    t_a = v_mm_s / a_mm_s2
+    t_c = dist_mm / v_mm_s - t_a
+    t = np.arange(0.0, 2 * t_a + t_c + Ts, Ts)
+    t_d = t - (t_a + t_c)
+    return np.where(t < t_a, 0.5 * a_mm_s2 * t ** 2,
+                    np.where(t < t_a + t_c, v_mm_s * (t - 0.5 * t_a),
+                             dist_mm - 0.5 * a_mm_s2 * np.clip(t_a - t_d, 0.0, None) ** 2))
+
+
+def test_lag_share_aims_the_stream_at_the_reference(tmp_path):
+    # eq. (14) aims at P*, which lags R at each step of acceleration; lag_share 1 aims at R
+    from postproc.drive.model import machine_models, simulate_axis
+
+    n_pre, rest = 5, 200
+    x = np.concatenate([np.zeros(rest), _trapezoid_mm(3.0, 20.0, 200.0, 1e-3), np.full(rest, 3.0)])
+    n = len(x)
+    gate = np.zeros(n_pre + n + 20, dtype=bool)
+    gate[n_pre:n_pre + n] = True
+    pos = np.zeros((len(gate), 3))
+    pos[n_pre:n_pre + n, 0] = x
+    pos[n_pre + n:, 0] = 3.0
+    z = np.zeros(len(gate), np.int64)
+    rec = Recording(position_mm=pos, bias=np.zeros_like(pos), line=z, gate=gate, depth=z,
+                    underruns=z, sample_period_s=0.001, version="test")
+    one = "G21 G90\nG1 F1200 X3\nM2\n"
+    cref = lref.from_recording(rec, one, _segments(one), Path("p.ngc"))
+    R = cref.reference.position_mm[:, 0]
+    lag_um = 1e3 * np.abs(R - simulate_axis(machine_models(MACHINE)[0], R, friction=False)
+                          .position_mm).max()
+    err = {s: np.abs(lref.compensate_segments(cref, MACHINE, lag_share=s).error_comp_um[:, 0])
+           .max() for s in (0.0, 1.0)}
+    assert lag_um > 5.0                          # the loop's own lag at the steps
+    assert err[0.0] > 0.7 * lag_um               # aimed at P*, the lag stays
+    assert err[1.0] < 0.4 * err[0.0]             # aimed at R, u_c takes most of it out
+    assert linuxcnc.options(MACHINE)["lag_share"] == 1.0
+    from postproc.errors import MachineFileError
+
+    for bad, msg in (("1.5", "must be at most 1"), ("-0.1", "must be at least 0"),
+                     ("yes", "must be a finite number")):
+        m = _machine_with(tmp_path, f"{{lag_share: {bad}}}")
+        with pytest.raises(MachineFileError, match=rf"controller\.linuxcnc\.lag_share: {msg}"):
+            linuxcnc.options(m)
