@@ -1,7 +1,7 @@
 """LinuxCNC output: the virtual CNC driven with LinuxCNC's recorded trajectory.
 
     PYTHONPATH=. python benchmarks/linuxcnc.py [--parts fan,pocket] [--plants nominal,lugre_strict]
-                                              [--jobs N] [--machine M] [--smoke]
+                                              [--jobs N] [--machine M] [--smoke] [--replay]
 
 For each sample part: LinuxCNC's commanded trajectory (the controller run of the
 ``linuxcnc`` writer, from the cache or a headless run; needs LinuxCNC), NMPFP per gate
@@ -15,6 +15,10 @@ couple of minutes per reference.
 ``--smoke`` never starts LinuxCNC (HAL is shared; only the LinuxCNC tests may): it stands
 postproc's own plan of a short part in for the recording (one segment, the gate on over the
 whole motion) and runs the rest of the path on it, on the nominal plant.
+
+``--replay`` runs the main job's LinuxCNC files of each part (``<stem>.linuxcnc.ngc`` with
+``<stem>.hal``) in a headless LinuxCNC and prints, per part, how the stream reached the drive:
+the lag per segment, rows left in the FIFO, underruns (needs LinuxCNC).
 
 ``--refine PART`` is the end-to-end of ``postproc refine`` on LinuxCNC (needs LinuxCNC):
 the main job with ``controller.linuxcnc.log: true`` (writers npz, linuxcnc), a headless
@@ -151,6 +155,39 @@ def refine_end_to_end(part: str, plant_name: str, iterations: int, jobs: int) ->
             print(f"<!-- refine {it + 1}: {time.perf_counter() - t0:.0f} s -->", flush=True)
 
 
+def replay_parts(parts: list[str], machine_path: Path, jobs: int) -> None:
+    """``--replay``: the main job's LinuxCNC files of each part, run in a headless LinuxCNC.
+
+    What issue 13's first "done when" asks, measured by :func:`postproc.linuxcnc.verify.replay`:
+    per segment the shift between the played bias and the u_c row of its sample (servo
+    periods), the worst |bias - u_c| at shift 0, the rows left in the FIFO at the end and
+    the underruns.
+    """
+    import shutil
+    import subprocess
+    import sys
+
+    from postproc.linuxcnc import verify
+
+    machine = load_machine(machine_path)
+    print("| part | segments | lag per segment (periods) | max abs(bias - u_c) V | "
+          "rows left | underruns | motion repeated to mm |")
+    print("|---|---|---|---|---|---|---|")
+    for part in parts:
+        work = Path(tempfile.mkdtemp(prefix=f"postproc-replay-{part}-"))
+        shutil.copy(ROOT / "samples" / f"{part}.nc", work)
+        subprocess.run([sys.executable, "-m", "postproc", str(work / f"{part}.nc"),
+                        "--machine", str(machine_path), "--writers", "linuxcnc", "--jobs",
+                        str(jobs), "--quiet", "--no-plot"], check=True)
+        cref = controller_reference(work / f"{part}.nc", machine, options(machine),
+                                    expected_s=1.0, run=False)
+        comp = verify.streamed(work, part, cref)
+        chk = verify.replay(work, part, machine, comp, cref)
+        print(f"| {part} | {len(cref.segments)} | {' '.join(map(str, chk.lag_periods))} | "
+              f"{chk.max_error:.2g} | {chk.rows_left} | {chk.underruns} | "
+              f"{chk.max_position_diff_mm:.2g} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default="fan,circle3d,pocket,butterfly")
@@ -162,7 +199,13 @@ def main() -> None:
     ap.add_argument("--refine", metavar="PART", help="the refine end-to-end on PART")
     ap.add_argument("--refine-plant", default="lugre_strict")
     ap.add_argument("--iterations", type=int, default=1)
+    ap.add_argument("--replay", action="store_true",
+                    help="run each part's written files in a headless LinuxCNC and measure "
+                         "the stream (lag, rows left, underruns)")
     args = ap.parse_args()
+    if args.replay:
+        replay_parts(args.parts.split(","), args.machine, args.jobs)
+        return
     if args.refine:
         refine_end_to_end(args.refine, args.refine_plant, args.iterations, args.jobs)
         return

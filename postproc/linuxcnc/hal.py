@@ -112,6 +112,27 @@ def write_stream_to(f: TextIO, rows: np.ndarray, header: str) -> None:
     np.savetxt(f, rows, fmt=["%.9g", "%.9g", "%.9g", "%d"], delimiter=" ")
 
 
+def read_stream(path) -> list[np.ndarray]:
+    """The segments of a ``<stem>.stream`` file (:func:`write_stream_to`), as written.
+
+    Returns
+    -------
+    list of (L_i, 3) arrays
+        Each segment's rows before its end row, columns X Y Z in controller output units.
+
+    Raises
+    ------
+    ValueError
+        If the file does not end with an end row (marker 1).
+    """
+    rows = np.loadtxt(path, comments="#", ndmin=2)
+    ends = np.flatnonzero(rows[:, 3] == 1)
+    if len(ends) == 0 or ends[-1] != len(rows) - 1:
+        raise ValueError(f"{path}: the stream does not end with an end row (marker 1)")
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    return [rows[a:e, :3] for a, e in zip(starts, ends)]
+
+
 def _stream_lines(n_rows: int, thread: str, stream_name: str) -> list[str]:
     lines = ["# depth = rows + 1: the FIFO's ring buffer keeps one slot free.",
              f"loadrt streamer depth={n_rows + 1} cfg=fffb"]
@@ -131,14 +152,15 @@ def _stream_lines(n_rows: int, thread: str, stream_name: str) -> list[str]:
 
 def hal_text(n_rows: int, digital_out: int, bias_pins: dict[str, str], thread: str,
              stream_name: str, comment: list[str], preroll_s: float = 0.0,
-             log: list[str] | None = None) -> str:
+             log: list[str] | None = None, digital_in: int | None = None) -> str:
     """``<stem>.hal``: streamer, its nets to the bias pins, the gate logic, the stream.
 
     With ``preroll_s`` > 0, a ``oneshot`` holds ``motion.feed-inhibit`` for that long from
     each rising edge of the gate: the segment's first move waits while the stream already
     plays, so NMPFP can raise u_c before the axes move (LinuxCNC starts a move with a step
     of acceleration; u_c may change only by Δū per period). ``log``: the logger's lines
-    (:func:`log_lines`), added last.
+    (:func:`log_lines`), added last. ``digital_in``: the end marker is also netted to
+    ``motion.digital-in-NN``, on which the program copy's ``M66`` waits before ``M65``.
     """
     lines = [f"# {c}" for c in comment]
     lines += _stream_lines(n_rows, thread, stream_name)
@@ -157,6 +179,9 @@ def hal_text(n_rows: int, digital_out: int, bias_pins: dict[str, str], thread: s
         "net postproc-uc-dout-prev postproc-gate-prev.out => postproc-gate.in-2",
         "net postproc-uc-enable postproc-gate.out",
     ]
+    if digital_in is not None:
+        lines += ["# The end marker to the program copy: M66 waits for it before M65.",
+                  f"net postproc-uc-marker => motion.digital-in-{digital_in:02d}"]
     if preroll_s > 0:
         lines += [
             "# Pre-roll: the first move of a segment waits while u_c ramps up.",

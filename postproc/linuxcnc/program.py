@@ -16,7 +16,8 @@ the copy gets
   stop takes the race out; by its end task has queued far ahead, and the rest of the
   segment is timed by the trajectory planner alone;
 * ``G4 P<settle_s>`` then ``M65 P<n>`` after its last motion block: the drives settle
-  and u_c ramps out inside the gate, then the gate drops;
+  and u_c ramps out inside the gate, then the gate drops; with ``digital_in`` an
+  ``M66 P<m> L3`` between them waits until the stream has played the segment's end row;
 
 and the copy starts, before any motion, with ``M65 P<n>`` (an aborted run may have left the
 gate on) and ``M<rearm_m_code>``: a user M code that
@@ -38,6 +39,9 @@ from postproc.errors import GCodeError
 
 #: Comment on every line the copy adds, so the user (and the tests) can tell them apart.
 TAG = "(postproc:"
+#: s, the longest a segment's M65 waits for the stream's end row (``digital_in``): the
+#: program goes on after it (a configuration without the stream loaded never hangs).
+END_WAIT_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -128,7 +132,7 @@ def read_source(program_path: Path) -> str:
 
 
 def program_copy(source: str, segs: tuple[Segment, ...], digital_out: int, settle_s: float,
-                 rearm_m_code: int) -> str:
+                 rearm_m_code: int, digital_in: int | None = None) -> str:
     """The text of ``<stem>.linuxcnc.ngc``.
 
     Parameters
@@ -142,6 +146,11 @@ def program_copy(source: str, segs: tuple[Segment, ...], digital_out: int, settl
         Dwell, s, at each segment's end inside the gate (rounded up to whole ms).
     rearm_m_code : int
         The user M code (100-199) that re-arms the stream.
+    digital_in : int, optional
+        ``motion.digital-in-NN`` that ``<stem>.hal`` nets to the stream's end marker: each
+        segment's ``M65`` then waits (``M66 L3``, at most :data:`END_WAIT_S`) until the
+        streamer has played the segment's end row, so a dwell that task ends early never
+        cuts the stream. None: no wait (the stream ends before the recorded gate drop).
 
     Returns
     -------
@@ -167,5 +176,8 @@ def program_copy(source: str, segs: tuple[Segment, ...], digital_out: int, settl
             out.append(f"{starts[lineno].restore} {TAG} the program's path mode again){eol}")
         if lineno in ends:
             out.append(f"G4 P{dwell} {TAG} settle inside the stream segment){eol}")
+            if digital_in is not None:
+                out.append(f"M66 P{digital_in} L3 Q{END_WAIT_S:g} {TAG} wait for the "
+                           f"segment's end row of the u_c stream){eol}")
             out.append(f"M65 P{digital_out} {TAG} u_c stream segment off){eol}")
     return "".join(out)

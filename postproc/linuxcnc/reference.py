@@ -105,12 +105,14 @@ def copy_files(source: str, segs: tuple[lprog.Segment, ...], stem: str,
                "Load after the file that creates the pid loops and motion."]
     return {
         f"{stem}.linuxcnc.ngc": lprog.program_copy(source, segs, opts["digital_out"],
-                                                   opts["settle_s"], opts["rearm_m_code"]),
+                                                   opts["settle_s"], opts["rearm_m_code"],
+                                                   opts["digital_in"]),
         f"{stem}.hal": lhal.hal_text(
             len(rows), opts["digital_out"], opts["bias_pins"], opts["thread"], stream_name,
             comment, opts["preroll_s"],
             lhal.log_lines(stem, hal_signal_names(opts["log_signals"]),
-                           opts["output_scale_per_V"], opts["thread"]) if opts["log"] else None),
+                           opts["output_scale_per_V"], opts["thread"]) if opts["log"] else None,
+            digital_in=opts["digital_in"]),
         f"{stem}.rearm.hal": lhal.rearm_text(len(rows), opts["thread"], f"{stem}.stream"),
         f"{stem}.stream": buf.getvalue(),
         f"M{opts['rearm_m_code']}": lhal.REARM_SCRIPT,
@@ -191,11 +193,18 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
                          "'postproc PROGRAM --machine M' with the linuxcnc writer")
     if rec is None:
         rec = run_copy(run_files(files, stem), f"{stem}.linuxcnc.ngc", machine,
-                       max(4, opts["digital_out"] + 1), expected_s=expected_s,
+                       num_dio(opts), expected_s=expected_s,
                        progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"],
                        cmd_signals=cmd_signals(opts))
         _save(cache, rec)
-    return from_recording(rec, source, segs, program_path, cached)
+    return from_recording(rec, source, segs, program_path, cached, opts["digital_in"])
+
+
+def num_dio(opts: dict[str, Any]) -> int:
+    """Digital outs and ins the controller run's motion needs (``num_dio``): 4 at least."""
+    used = [opts["digital_out"]] + ([opts["digital_in"]] if opts["digital_in"] is not None
+                                    else [])
+    return max(4, max(used) + 1)
 
 
 def user_ini_of(opts: dict[str, Any], machine: Machine) -> lini.UserIni | None:
@@ -233,8 +242,13 @@ def ini_key(ini: lini.UserIni, ini_hal: str) -> dict[str, str]:
 
 
 def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
-                   program_path: Path, cached: bool = False) -> ControllerReference:
-    """Cut a recording to the program's motion and find its stream segments."""
+                   program_path: Path, cached: bool = False,
+                   digital_in: int | None = None) -> ControllerReference:
+    """Cut a recording to the program's motion and find its stream segments.
+
+    ``digital_in``: the option the program copy was written with (its added lines map
+    the copy's line numbers back to the user's).
+    """
     g = np.asarray(rec.gate, dtype=bool)
     edges = np.flatnonzero(np.diff(g.astype(np.int8)))
     rises = edges[~g[edges]] + 1          # first period with the gate on
@@ -244,7 +258,7 @@ def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
                          f"(rises) and {len(falls)} ends, the program copy has {len(segs)}")
     k0 = rises[0] - 1                     # one still sample first: the model starts at rest
     k1 = falls[-1]
-    copy_lines = lprog.program_copy(source, segs, 0, 0.0, 100).splitlines()
+    copy_lines = lprog.program_copy(source, segs, 0, 0.0, 100, digital_in).splitlines()
     to_source = np.zeros(len(copy_lines) + 2, dtype=np.int64)
     n_src = 0
     for i, text in enumerate(copy_lines, start=1):

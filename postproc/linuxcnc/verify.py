@@ -14,6 +14,7 @@ import numpy as np
 
 from postproc.canon import Compensation
 from postproc.linuxcnc.reference import (ControllerReference, cmd_signals, from_recording,
+                                         num_dio,
                                          run_files, user_ini_of)
 from postproc.linuxcnc.run import Recording, run_copy
 from postproc.config import Machine
@@ -44,6 +45,31 @@ class StreamCheck:
     recording: Recording
 
 
+def streamed(out_dir: Path, stem: str, cref: ControllerReference,
+             scale: float = 1.0) -> Compensation:
+    """u_c as the written ``<stem>.stream`` holds it, V, on the controller reference.
+
+    Raises
+    ------
+    ValueError
+        If the stream's segments do not fit the reference's (their count, or a segment
+        longer than its samples).
+    """
+    from postproc.linuxcnc.hal import read_stream
+
+    segs = read_stream(Path(out_dir) / f"{stem}.stream")
+    if len(segs) != len(cref.segments):
+        raise ValueError(f"{stem}.stream has {len(segs)} segment(s), the reference "
+                         f"{len(cref.segments)}")
+    uc = np.zeros((len(cref.reference), 3))
+    for (a, b), rows in zip(cref.segments, segs):
+        if len(rows) > b - a:
+            raise ValueError(f"{stem}.stream: a segment of {len(rows)} rows for {b - a} "
+                             "samples")
+        uc[a:a + len(rows)] = rows / scale
+    return Compensation(cref.reference, uc, uc, uc)
+
+
 def replay(out_dir: Path, stem: str, machine: Machine, comp: Compensation,
            cref: ControllerReference, scale: float = 1.0, digital_out: int = 0,
            rearm_m_code: int = 150, keep: Path | None = None,
@@ -57,7 +83,8 @@ def replay(out_dir: Path, stem: str, machine: Machine, comp: Compensation,
              f"M{rearm_m_code}"]
     files = {n: (out_dir / n).read_text(errors="surrogateescape") for n in names}
     opts = options(machine)
-    rec = run_copy(run_files(files, stem), names[0], machine, max(4, digital_out + 1),
+    rec = run_copy(run_files(files, stem), names[0], machine,
+                   num_dio({**opts, "digital_out": digital_out}),
                    expected_s=float(cref.reference.t_s[-1]), keep=keep,
                    user_ini=user_ini_of(opts, machine), ini_hal=opts["ini_hal"],
                    cmd_signals=cmd_signals(opts), log_to=log_to)

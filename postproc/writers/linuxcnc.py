@@ -27,7 +27,10 @@ bit), then an end row (zeros, marker 1) at which the streamer stops until the ne
 (put it in ``[RS274NGC]USER_M_PATH``) that runs ``<stem>.rearm.hal`` next to the open
 program: the FIFO is emptied and re-filled, so a run after an aborted one starts clean.
 
-Options (``controller.linuxcnc``): ``digital_out`` (0-63, default 0),
+Options (``controller.linuxcnc``): ``digital_out`` (0-63, default 0), ``digital_in``
+(a free ``motion.digital-in-NN``, 0-63, default none: ``<stem>.hal`` nets the stream's end
+marker to it, and each segment's ``M65`` waits for it with ``M66 P<n> L3``, so however
+early task ends a settle dwell, the stream has played the segment to its end row),
 ``output_scale_per_V`` (1.0), ``bias_pins`` (axis -> pin), ``thread`` (``servo-thread``),
 ``stream_path`` (``<stem>.stream``, as ``<stem>.hal`` names it: relative to the
 configuration folder), ``rearm_m_code`` (100-199, default 150), ``preroll_s`` (default
@@ -91,6 +94,9 @@ def _share(v: Any) -> str | None:
 OPTIONS: dict[str, Option] = {
     "digital_out": Option(0, integer(at_least=0, at_most=63),
                           "motion.digital-out-NN that gates the stream, M62/M65 P number"),
+    "digital_in": Option(None, integer(at_least=0, at_most=63),
+                         "a free motion.digital-in-NN: each segment's M65 waits on it (M66) "
+                         "until the stream has played its end row (default: no wait)"),
     "output_scale_per_V": Option(1.0, number(nonzero=True),
                                  "controller output units per V of u_c"),
     "bias_pins": Option({"X": "pid.0.bias", "Y": "pid.1.bias", "Z": "pid.2.bias"},

@@ -99,6 +99,56 @@ def _gate(dout: int, marker: int, prev: int) -> int:
     return (lhal.GATE_FUNCTION >> (dout + 2 * marker + 4 * prev)) & 1
 
 
+def test_end_wait_option_waits_for_the_end_marker_before_each_gate_drop(tmp_path):
+    segs = _segments(PROGRAM)
+    opts = {**linuxcnc.options(MACHINE), "digital_in": 5}
+    files = lref.copy_files(PROGRAM, segs, "part", [np.ones((3, 3))] * 2, opts, "part.stream")
+    copy = [ln.split(" (")[0] for ln in files["part.linuxcnc.ngc"].splitlines()]
+    ends = [i for i, ln in enumerate(copy) if ln == "M65 P0"][1:]       # the first: start
+    assert len(ends) == 2
+    for i in ends:
+        assert copy[i - 2:i] == ["G4 P0.500", f"M66 P5 L3 Q{lprog.END_WAIT_S:g}"]
+    assert "net postproc-uc-marker => motion.digital-in-05" in files["part.hal"].splitlines()
+    assert lref.num_dio(opts) == 6 and lref.num_dio(linuxcnc.options(MACHINE)) == 4
+    # off by default: no wait, no net
+    files = lref.copy_files(PROGRAM, segs, "part", [np.ones((3, 3))] * 2,
+                            linuxcnc.options(MACHINE), "part.stream")
+    assert "M66" not in files["part.linuxcnc.ngc"] and "digital-in" not in files["part.hal"]
+    # the copy's added lines map back to the user's lines with the wait too
+    copy_text = lprog.program_copy(PROGRAM, segs, 0, 0.5, 150, 5)
+    gate = np.zeros(80, dtype=bool)
+    gate[5:25] = gate[40:70] = True
+    line = np.zeros(80, np.int64)
+    # the copy's line of the user's line 9, after the first segment's wait
+    line[42] = copy_text.splitlines().index("G1 X5 Y2") + 1
+    rec = Recording(position_mm=np.cumsum(gate)[:, None] * np.array([1e-3, 0, 0]),
+                    bias=np.zeros((80, 3)), line=line, gate=gate, depth=line * 0,
+                    underruns=line * 0, sample_period_s=1e-3, version="test")
+    cref = lref.from_recording(rec, PROGRAM, segs, Path("part.ngc"), digital_in=5)
+    assert cref.reference.line[42 - 4] == 9              # the reference starts at rise - 1
+    from postproc.errors import MachineFileError
+
+    with pytest.raises(MachineFileError, match=r"controller\.linuxcnc\.digital_in: must be"):
+        linuxcnc.options(_machine_with(tmp_path, "{digital_in: 64}"))
+
+
+def test_stream_file_reads_back_segment_by_segment(tmp_path):
+    import io
+
+    segs = [np.array([[0.1, -0.2, 0.3], [0.25, 0.0, -1.5]]), np.zeros((0, 3)),
+            np.array([[-0.125, 2.0, 0.0]])]
+    buf = io.StringIO()
+    lhal.write_stream_to(buf, lhal.stream_rows(segs, 2.0), "header\ntwo lines")
+    (tmp_path / "p.stream").write_text(buf.getvalue())
+    back = lhal.read_stream(tmp_path / "p.stream")
+    assert [len(b) for b in back] == [2, 0, 1]
+    for b, s in zip(back, segs):
+        np.testing.assert_allclose(b, 2.0 * s, rtol=1e-9)
+    (tmp_path / "cut.stream").write_text(buf.getvalue().rsplit("\n", 2)[0] + "\n")
+    with pytest.raises(ValueError, match="cut.stream: the stream does not end with an end row"):
+        lhal.read_stream(tmp_path / "cut.stream")
+
+
 def test_gate_truth_table():
     # plays while the gate is on until the end row, and again on the next rising edge
     assert [_gate(1, 0, 0), _gate(1, 0, 1), _gate(1, 1, 0), _gate(1, 1, 1)] == [1, 1, 1, 0]
@@ -419,20 +469,13 @@ def _job(tmp_path: Path, stem: str, machine: Path = ROOT / "machines" / "mill.ya
 
 def _streamed(work: Path, stem: str, cref) -> Compensation:
     """u_c as the written stream holds it, on the controller reference."""
-    rows = np.loadtxt(work / f"{stem}.stream", comments="#")
-    uc = np.zeros((len(cref.reference), 3))
-    i = 0
-    ends = np.flatnonzero(rows[:, 3] == 1)
-    assert len(ends) == len(cref.segments)
-    for (a, b), e in zip(cref.segments, ends):
+    comp = verify.streamed(work, stem, cref)
+    for (a, b), rows in zip(cref.segments, lhal.read_stream(work / f"{stem}.stream")):
         # a segment's rows stop at its last non-zero u_c, before the gate drops (the end
         # row's zeros hold the bias from there)
-        n = e - i
-        assert n <= b - a - lref.END_MARGIN_S / cref.reference.sample_period_s + 1e-9
-        uc[a:a + n] = rows[i:e, :3]
-        i = e + 1
-    assert i == len(rows)
-    return Compensation(cref.reference, uc, uc, uc)
+        assert len(rows) <= b - a - lref.END_MARGIN_S / cref.reference.sample_period_s + 1e-9
+        assert len(rows) == 0 or np.any(rows[-1] != 0)
+    return comp
 
 
 @needs_linuxcnc
@@ -745,3 +788,43 @@ def test_lag_share_aims_the_stream_at_the_reference(tmp_path):
         m = _machine_with(tmp_path, f"{{lag_share: {bad}}}")
         with pytest.raises(MachineFileError, match=rf"controller\.linuxcnc\.lag_share: {msg}"):
             linuxcnc.options(m)
+
+
+@needs_linuxcnc
+@pytest.mark.slow
+def test_end_wait_plays_a_segment_that_outlasts_its_dwell_to_its_end(tmp_path, monkeypatch):
+    # Task may end a segment's settle dwell early (under load, up to 9 ms was seen); here
+    # the first segment's stream outlasts the dwell by 0.3 s, a dwell ended that much early.
+    # Without digital_in the gate drops with those rows still in the FIFO and the next
+    # segment plays them first; with it, M65 waits until the segment's end row is played.
+    from postproc.linuxcnc.run import run_copy
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    prog = tmp_path / "two.ngc"
+    prog.write_text(PROGRAM)
+    extra = int(0.3 / MACHINE.sample_period_s)
+    played = {}
+    for din in (None, 5):
+        m = MACHINE if din is None else _machine_with(tmp_path, f"{{digital_in: {din}}}")
+        opts = linuxcnc.options(m)
+        cref = lref.controller_reference(prog, m, opts, expected_s=5.0)
+        lens = [b - a + (extra if i == 0 else 0) for i, (a, b) in enumerate(cref.segments)]
+        uc = [np.outer(0.1 + np.arange(n) * 1e-4, [1.0, -1.0, 0.5]) * (i + 1)
+              for i, n in enumerate(lens)]
+        files = lref.copy_files(cref.source, cref.program_segments, "two", uc, opts,
+                                "two.stream")
+        rec = run_copy(lref.run_files(files, "two"), "two.linuxcnc.ngc", m, lref.num_dio(opts),
+                       expected_s=5.0)
+        rises = np.flatnonzero(np.diff(rec.gate.astype(np.int8)) == 1) + 1
+        falls = np.flatnonzero(np.diff(rec.gate.astype(np.int8)) == -1) + 1
+        assert len(rises) == len(falls) == 2
+        # each segment's rows from the period after its rise, as the drive got them
+        played[din] = (all(np.allclose(rec.bias[r + 1:r + 1 + len(u)], u, atol=1e-5)
+                           for r, u in zip(rises, uc)), int(rec.depth[-1]),
+                       int(falls[0] - rises[0]))
+    ok, left, on = played[None]
+    assert not ok and left > 0                  # the old behaviour: rows left behind
+    ok, left, on = played[5]
+    assert ok and left == 0                     # the wait: every row, in its own segment
+    assert on >= lens[0] + 1                    # the gate stayed up to the end row
+    assert on < lens[0] + 0.2 / MACHINE.sample_period_s     # and not much longer
