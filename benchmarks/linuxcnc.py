@@ -8,8 +8,10 @@ For each sample part: LinuxCNC's commanded trajectory (the controller run of the
 segment as the writer streams it, and the max tracking error per axis on each plant
 without and with that u_c (µm); beside it the same part planned by postproc's own planner
 with NMPFP on the whole reference. Prints a Markdown table; its last column is the
-floor NMPFP aims at: the max |R - P*| of the friction-free nominal model (eq. 9), the
-controller's own lag, which friction compensation does not remove. NMPFP on butterfly takes a
+max |R - P*| of the friction-free nominal model (eq. 9), the controller's own lag: the
+floor of eq. (14), which aims at P* (postproc's plan; the LinuxCNC stream with
+``controller.linuxcnc.lag_share: 0``). The stream's default share 1 aims at R and can go
+below it. NMPFP on butterfly takes a
 couple of minutes per reference.
 
 ``--smoke`` never starts LinuxCNC (HAL is shared; only the LinuxCNC tests may): it stands

@@ -23,6 +23,7 @@ loaded again and filled with the whole stream.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TextIO
 
 import numpy as np
@@ -112,7 +113,7 @@ def write_stream_to(f: TextIO, rows: np.ndarray, header: str) -> None:
     np.savetxt(f, rows, fmt=["%.9g", "%.9g", "%.9g", "%d"], delimiter=" ")
 
 
-def read_stream(path) -> list[np.ndarray]:
+def read_stream(path: str | Path) -> list[np.ndarray]:
     """The segments of a ``<stem>.stream`` file (:func:`write_stream_to`), as written.
 
     Returns
