@@ -332,8 +332,9 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
         sub = Reference(t_s=ref.t_s[a:b] - ref.t_s[a], position_mm=ref.position_mm[a:b],
                         line=ref.line[a:b], sample_period_s=ref.sample_period_s,
                         source=ref.source)
-        x0 = np.array([start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
-                       for j, m in enumerate(models)]) if a > 0 else None
+        # one state array per axis: an axis with pre-sliding has a fifth state (the bristle)
+        x0 = [start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
+              for j, m in enumerate(models)] if a > 0 else None
         offset = None
         if lag_share:
             # the cost's target P* − o with o = s·(P* − R), P* of the segment from rest

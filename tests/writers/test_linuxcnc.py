@@ -99,6 +99,38 @@ def _gate(dout: int, marker: int, prev: int) -> int:
     return (lhal.GATE_FUNCTION >> (dout + 2 * marker + 4 * prev)) & 1
 
 
+def test_segments_start_from_the_drive_state_of_an_axis_with_presliding(tmp_path,
+                                                                         monkeypatch):
+    # pre-sliding on X only: X's state has the bristle as a fifth entry, Y's and Z's not,
+    # and the second segment still starts from every axis' own state
+    from postproc.nmpfp import compensate as ncomp
+
+    text = (ROOT / "machines" / "mill.yaml").read_text()
+    key = "      omega_zero_rad_s: 0.2     # rad/s, Ω_ω\n"
+    assert key in text
+    path = tmp_path / "mill_presliding.yaml"
+    path.write_text(text.replace(key, key + "      presliding_um: 2.0\n", 1))
+    m = load_machine(path)
+    assert [a.friction.presliding_um for a in m.axes] == [2.0, 0.0, 0.0]
+    rec = _recording([300, 300], [30, 20])
+    rec = Recording(position_mm=rec.position_mm * np.array([1.0, 0.0, 0.0])
+                    + rec.position_mm[:, :1] * np.array([0.0, 0.5, 0.0]), bias=rec.bias,
+                    line=rec.line, gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
+                    sample_period_s=rec.sample_period_s, version=rec.version)
+    cref = lref.from_recording(rec, PROGRAM, _segments(PROGRAM), Path("p.ngc"))
+    seen = []
+    real = ncomp.compensate
+
+    def spy(reference, machine, **kw):
+        seen.append(kw.get("x0"))
+        return real(reference, machine, **kw)
+
+    monkeypatch.setattr(ncomp, "compensate", spy)
+    comp = lref.compensate_segments(cref, m)
+    assert len(seen) == 2 and [np.shape(x)[-1] for x in seen[1]] == [5, 4, 4]
+    assert np.abs(comp.u_c_V[:, :2]).max() > 0.1
+
+
 def test_end_wait_option_waits_for_the_end_marker_before_each_gate_drop(tmp_path):
     segs = _segments(PROGRAM)
     opts = {**linuxcnc.options(MACHINE), "digital_in": 5}
