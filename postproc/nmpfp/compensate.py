@@ -359,7 +359,7 @@ def start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np
     ----------
     model : AxisModel
     cfg : NmpfpConfig
-        Its ``friction_scales`` give the models.
+        The cost's friction models (:func:`postproc.nmpfp.predict.cost_models`).
     R_mm : (N,) ndarray
         The axis' reference, mm.
     u_c_V : (N,) ndarray
@@ -371,9 +371,10 @@ def start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np
 
     Returns
     -------
-    (m, 4) ndarray
-        [P, ω, q(s-1), R(s-1)] of each friction model (:func:`_rest_states`), the ``x0``
-        that :func:`compensate` takes for a reference starting at ``s``.
+    (m, 4) ndarray, (m, 5) with pre-sliding
+        [P, ω, q(s-1), R(s-1)] (and the bristle) of each friction model
+        (:func:`_rest_states`): the axis' entry of the ``x0`` that :func:`compensate`
+        takes for a reference starting at ``s``.
     """
     return _rest_states(model, cfg, R_mm, u_c_V, s, x0)[0]
 
@@ -468,7 +469,7 @@ def compensate(reference: Reference, machine: Machine, *,
         reference, slow).
     progress : callable(done, total), optional
         Called as tasks complete.
-    x0 : (3, m, 4) ndarray, optional
+    x0 : (3, m, 4) ndarray or a sequence of 3 (m, 4 or 5) arrays, optional
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
         from earlier motion, :func:`start_states`); at rest on R(0) by default.
