@@ -2,7 +2,8 @@
 
     PYTHONPATH=. python benchmarks/refine.py [--programs circle3d,fan,pocket,drill_pocket]
                                              [--plants lugre_strict,...] [--gain 1.0]
-                                             [--solver piqp] [--smoke]
+                                             [--solver piqp] [--start-scenarios 0.0]
+                                             [--smoke]
 
 For each sample program and plant: the main job's NMPFP table (on the nominal model) is
 run on the plant, logged (the run-log format, written and read back through
@@ -12,11 +13,14 @@ motion (timing jitter), and a random rest logged before and after the program (s
 log is aligned by its commanded path). Prints per axis the true max tracking error
 (µm) of: no table, the NMPFP table, refine 1, refine 2, with the reductions against no
 table, and whether any axis got worse from one iteration to the next.
+``--start-scenarios`` sets the main job's ``nmpfp.start_scenarios`` (mill.yaml: model;
+``0.0`` plans starts after rests from a settled drive, the option for a creeping machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -68,11 +72,17 @@ def main(argv=None) -> int:
     ap.add_argument("--solver", default="piqp",
                     help="NMPFP back end (default piqp, the figures in the README; the main job's is "
                          "postproc.nmpfp.qp.DEFAULT_SOLVER)")
+    ap.add_argument("--start-scenarios", default=None, metavar="S[,S...]",
+                    help="the main job's nmpfp.start_scenarios, e.g. 0.0 (default: mill.yaml's)")
     ap.add_argument("--seed", type=int, default=19)
     ap.add_argument("--smoke", action="store_true",
                     help="a 2.7 s part (SMOKE_PART) on lugre_strict, for CI")
     args = ap.parse_args(argv)
     machine = load_machine(ROOT / "machines" / "mill.yaml")
+    if args.start_scenarios is not None:
+        scen = tuple(e if e == "model" else float(e) for e in args.start_scenarios.split(","))
+        machine = dataclasses.replace(machine, nmpfp=dataclasses.replace(
+            machine.nmpfp, start_scenarios=scen))
     programs = ["smoke"] if args.smoke else args.programs.split(",")
     plants = ["lugre_strict"] if args.smoke else args.plants.split(",")
     worst_red = {}
@@ -109,8 +119,7 @@ def main(argv=None) -> int:
                     aligned = align_run(log, ref, table, prog, "the table")
                     assert aligned.start == run.lead, (aligned.start, run.lead)
                     shifts.append(aligned.table_shift_s)
-                    res = refine(ref, machine, [aligned], table, gain=args.gain,
-                                 solver=args.solver)
+                    res = refine(ref, machine, [aligned], table, gain=args.gain)
                     table = res.compensation.u_c_V
                 m = np.array(maxes)                # none, nmpfp, refine 1, refine 2
                 red = 100 * (1 - m / np.where(m[0] > 0, m[0], 1))

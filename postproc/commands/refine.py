@@ -9,9 +9,10 @@ format of postproc.identify.log: per servo period the commanded and measured pos
 the control signal and the u_c actually applied), then refines: each log is found in
 time by its commanded path (not its clock) and must be the program's (refused
 otherwise, naming the axis, time, line and values), its u_c must be the table's (up to
-a few ms of shift), and no drive signal may be clipped. What the model did not predict
-of the run is learned (postproc.refine.learn: filtered, times the gain --gain) and NMPFP
-computes the next tables, same windows and Δū bound, aimed at the commanded path. An
+a few ms of shift), and no drive signal may be clipped. The error the run left is
+learned (postproc.refine.learn: filtered, times the gain --gain) by one norm-optimal
+step through the friction-free closed loop on the table, within the Δū bound (the
+linuxcnc writer's ``du_max_V`` when its tables are written, else ``nmpfp.du_max_V``). An
 axis whose next run is not predicted better keeps its table (said on stderr). Several
 logs of the same table are averaged (less noise).
 
@@ -50,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the drives' output limit: a log reaching it is clipped and refused "
                         "(default 10 V)")
     p.add_argument("--jobs", type=int, default=None,
-                   help="local worker processes (default: the number of cores)")
+                   help="accepted as in the main job (the learning step runs in this process)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the report PNG")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
 
@@ -101,7 +102,7 @@ def run_refine(args: argparse.Namespace) -> str:
     from postproc.identify.log import read_run_log
     from postproc.job import program_reference
     from postproc.outputs import check_writers
-    from postproc.progress import Progress, warn
+    from postproc.progress import warn
     from postproc.refine.align import CMD_TOLERANCE_MM, align_run
     from postproc.refine.learn import DEFAULT_GAIN, refine
 
@@ -117,7 +118,12 @@ def run_refine(args: argparse.Namespace) -> str:
     if not writers:
         raise InputError("--writers: give at least one writer")
     check_writers(writers, machine)
-    jobs, _ = job_options(args)
+    if "linuxcnc" in writers:
+        from postproc.writers.linuxcnc import options
+        du_stream = options(machine)["du_max_V"]
+        if du_stream is not None:           # the stream's own Δū (controller.linuxcnc)
+            machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_stream)))
+    job_options(args)                      # --jobs checked as in the main job
     out_dir = args.output_dir if args.output_dir is not None else args.program.parent
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"-o: {out_dir} is not a folder")
@@ -152,13 +158,19 @@ def run_refine(args: argparse.Namespace) -> str:
         runs.append(align_run(log, reference, table, args.program.name,
                               str(table_path) if table_path is not None else "the table"))
     t_read = time.perf_counter() - t0
-    res = refine(reference, machine, runs, table, gain=gain, jobs=jobs,
-                 progress=Progress("refine", args.quiet))
+    res = refine(reference, machine, runs, table, gain=gain)
     for j in np.flatnonzero(res.kept):
         warn(f"axis {AXIS_NAMES[j]}: the new table is not predicted to beat the logged run "
              f"(max {np.abs(res.learned_um[:, j]).max():.2f} µm): keeping the table it ran")
     t_learn = time.perf_counter() - t0 - t_read
     comp = res.compensation
+    # which reference the table is on, as the main job's report says (solver.reference)
+    source = ({"source": "linuxcnc", "table": str(table_path),
+               "duration_s": round(float(reference.t_s[-1]), 6),
+               "planner_duration_s": round(float(planned.t_s[-1]), 6)}
+              if reference is not planned else {"source": "postproc planner"})
+    comp = replace(comp, stats={"reference": dict(source, du_max_V=machine.nmpfp.du_max_V),
+                                **comp.stats})
     spread = machine_spread(comp, machine)
     R = reference.position_mm
     methods = {name: MethodErrors.measure(R, R - e * 1e-3, e)

@@ -1,57 +1,49 @@
-"""The learning update: new tables from logged runs, through NMPFP itself.
+"""The learning update: new tables from logged runs (iterative learning control).
 
-Model-correction iterative learning control. With the table u_j that run j applied
-(its logged u_c, aligned to the motion) the nominal model predicts P_m(u_j); the run
-measured P_j. Their difference
+A production part repeats its tracking error from run to run, so the error a logged run
+leaves, e_j = R − P_j (the commanded path minus the measured one, averaged over the logs
+of the table: noise down), is what the next table must remove. The update is one
+norm-optimal ILC step through the friction-free closed loop (eq. 9), whose response
+H from u_c to P is what a sliding drive does to a change of its table to first order
+(a Coulomb level does not depend on u_c; eq. 7 while sliding)::
 
-    d_j(k) = P_j(k) − P_m(u_j)(k)                                   mm
+    Δu = γ · W · argmin_x ‖Q(e_j) − H·W·x‖² + λ‖x‖²,    λ = LINEAR_REGULARISER · max|H(f)|²
+    u_{j+1} = Π_Δū(u_j + Δu)
 
-is what the model does not capture (pre-sliding, rest states, backlash, wrong levels),
-and a production part repeats it from run to run. It is averaged over the logs (noise
-down), low-pass filtered forwards and backwards (zero phase: no lag added to what is
-learned) and the next table is NMPFP again, same windows, same Δū bound, same SCP
-through the tangent-linear model (so the update is a norm-optimal ILC step whose
-regulariser is the SCP's proximal weight), with the cost's target moved
-(:func:`postproc.nmpfp.compensate.compensate`, ``target_offset_mm``)::
+* Q is a zero-phase low-pass (Butterworth forwards and backwards: no lag added to what
+  is learned) at the frequency where the axis' response to u_c has fallen to
+  CUTOFF_SHARE of its peak: above it a table can hardly move the axis (the Δū bound
+  adds to that), so what a log shows there is measurement noise and timing jitter.
+* W is 1 where the axis' reference moves and REST_WEIGHT where it is still (a change
+  there costs λ/REST_WEIGHT²): the update changes the table mostly while the axis moves. On a rest the friction-free loop is wrong and so
+  is eq. (7)'s stick (a real drive creeps under u_c, or stays stuck and winds its
+  integrator), and a small change of the u_c held through a rest moves the next
+  break-away by milliseconds, which the linear step cannot see (benchmarks/refine.py:
+  a 0.05 V change over a rest of pocket turned a +3 µm start into −21 µm); what the
+  table does at rests and at the push before a start stays as the run had it.
+* γ (``--gain``, DEFAULT_GAIN) is the share of the error removed per run; λ keeps the
+  step finite where H vanishes (the integrator: H(0) = 0). The step is solved by
+  conjugate gradients with H and Hᵀ as FFT convolutions with the loop's impulse
+  response.
+* Π_Δū follows u_j + Δu as closely as the Δū bound allows, ending at zero at that rate.
 
-    o = P* − γ·R − (1 − γ)·P_m(u_j) + γ·d̄        min ‖1e3·(P_m(u) − P* + o)‖²
+This replaced a model-correction design that ran NMPFP again with its target moved by
+d = P_meas − P_model(u_j) (session 4): its predictor, eq. (7)'s rigid stick, is blind
+where a real drive creeps, and on pocket it removed the pre-start pushes that worked
+(README: refine). The target is the commanded path R, not eq. (14)'s ideal motion P*:
+a run's error is R − P, and the friction-free lag R − P* alone can exceed what a 90 %
+reduction leaves.
 
-i.e. the model is steered to P_m(u) = P_m(u_j) + γ·(R − P_j): the model's own last
-prediction moved by γ of the measured shortfall. Its fixed point is P_j = R for any
-γ in (0, 1] (a gain on d̄ alone, o = P* − R + γ·d̄, would converge to a biased table).
-The target is the commanded path R, not eq. (14)'s ideal motion P*: a run's error is
-R − P, and the friction-free lag R − P* alone can exceed what a 90 % reduction leaves.
-
-**Where the model is blind.** While eq. (7) sticks, u_c moves nothing in the model
-(its sensitivity is zero), but a real drive creeps under it (pre-sliding: a u_c ramped
-down on a still axis moves the table by micrometres). So the error still predicted after
-the NMPFP step, e = R − (P_m(u) + d̄), is corrected by one norm-optimal step through the
-friction-free closed loop (eq. 9), whose response H(f) from u_c to P is what a sliding
-or pre-sliding drive does to first order:
-
-    Δu = γ · IFFT[ H* E / (|H|² + LINEAR_REGULARISER · max|H|²) ]     (whole run, zero phase)
-
-then projected onto the Δū bound (and back to zero at the end, at the Δū rate). The
-regulariser keeps the step finite where H vanishes (the integrator: H(0) = 0). Without
-this step the NMPFP update alone leaves the creep at the rests where it was
-(benchmarks/refine.py and the README give the figures).
-
-**Filter cut-off.** Where the axis' response to u_c, |P(f)/u_c(f)| of the closed loop
-(eq. 6), has fallen to CUTOFF_SHARE of its peak above the peak: beyond it a table can
-hardly move the axis (the Δū bound adds to that), so what a log shows there is
-measurement noise and timing jitter, which a learning loop would otherwise feed back
-into the next table. One cut-off per axis, from the machine file.
-
-**Guard rail.** Per axis, the predicted next-run error (R − (P_m(u_new) + d̄), less the
-linear step's H·Δu) must be below the run's own, R − (P_m(u_j) + d̄) (the same filtered
-d̄ on both sides); otherwise the axis keeps the table it ran with, and the result says
-so. The linear step is kept only where it lowers the max of its own prediction.
+**Guard rail.** Per axis, the next run's error predicted by the same linear model,
+Q(e_j) − H·(u_{j+1} − u_j), must be below the run's own, Q(e_j); otherwise the axis
+keeps the table it ran with, and the result says so. The prediction trusts the
+linear model; a knife edge at a break-away (a rigid stick, backlash) is not in it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -66,14 +58,18 @@ from postproc.refine.align import AlignedRun
 CUTOFF_SHARE = 0.1
 #: Order of the Butterworth low-pass (run forwards and backwards: twice this in effect).
 FILTER_ORDER = 2
-#: γ, the learning gain: 1 overshoots where the model is furthest from the drive (the
-#: rests), so half of the measured shortfall is learned per run (README: refine).
-DEFAULT_GAIN = 0.5
-#: λ of the linear step relative to max|H|².
+#: γ, the learning gain: the share of the logged error the next table is to remove.
+DEFAULT_GAIN = 1.0
+#: λ of the learning step relative to max|H(f)|².
 LINEAR_REGULARISER = 0.01
 #: Samples of the friction-free impulse response (the slowest closed-loop mode is the
 #: integrator's, T_v of the machine file: ~0.1 s).
 IMPULSE_SAMPLES = 4000
+#: W on samples where the axis' reference is still (module docstring).
+REST_WEIGHT = 0.3
+#: Conjugate-gradient iterations of the learning step (at most) and their relative tolerance.
+CG_ITERATIONS = 200
+CG_RTOL = 1e-6
 #: An axis whose reference moves less than this (mm) is not moving: nothing to learn.
 MOVING_MM = 1e-6
 
@@ -86,15 +82,13 @@ class Refinement:
     ----------
     compensation : Compensation
         The new table ``u_c_V`` (N, 3) (the old one on kept axes); its ``error_*`` are
-        the nominal model's predictions, as in the main job.
+        the nominal model's predictions of no table and of the new one, as in the main job.
     measured_um : (N, 3) ndarray
         R − P measured in the log(s), the mean over the logs, µm.
     predicted_um : (N, 3) ndarray
-        R − (P_m(u_new) + d̄), the error predicted for the next run, µm.
+        Q(R − P) − H·(u_new − u_old): the next run's error as the learning predicts it, µm.
     learned_um : (N, 3) ndarray
-        R − (P_m(u_j) + d̄): the logged run as the learning sees it (filtered), µm.
-    discrepancy_mm : (N, 3) ndarray
-        d̄ after the filter.
+        Q(R − P): the logged error as the learning sees it (filtered), µm.
     kept : (3,) bool
         Axes that keep the table they ran with (the guard rail).
     moving : (3,) bool
@@ -108,7 +102,6 @@ class Refinement:
     measured_um: np.ndarray
     predicted_um: np.ndarray
     learned_um: np.ndarray
-    discrepancy_mm: np.ndarray
     kept: np.ndarray
     moving: np.ndarray
     cutoff_Hz: np.ndarray
@@ -165,18 +158,56 @@ def rate_limited(u_V: np.ndarray, du_max_V: float) -> np.ndarray:
     return out
 
 
-def linear_step(model: AxisModel, error_mm: np.ndarray, gain: float, Ts_s: float,
-                cutoff_Hz: float) -> np.ndarray:
+def learning_weight(R_mm: np.ndarray) -> np.ndarray:
+    """W of the module docstring: 1 where the reference moves into or out of sample k, else
+    REST_WEIGHT, (N,)."""
+    step = np.diff(R_mm) != 0.0
+    out = np.zeros(R_mm.shape[0], dtype=bool)
+    out[1:] |= step
+    out[:-1] |= step
+    return np.where(out, 1.0, REST_WEIGHT)
+
+
+def learning_step(model: AxisModel, error_mm: np.ndarray, gain: float, Ts_s: float,
+                  cutoff_Hz: float, where: np.ndarray | None = None) -> np.ndarray:
     """The norm-optimal Δu_c (V) that the friction-free loop says removes ``gain`` × the
-    (low-passed) error R − P, (N,) -> (N,) (module docstring)."""
+    low-passed error, changing u_c only at ``where`` (module docstring), (N,) -> (N,).
+
+    Parameters
+    ----------
+    model : AxisModel
+    error_mm : (N,) ndarray
+        R − P of the logged run, mm.
+    gain : float
+        γ.
+    Ts_s, cutoff_Hz : float
+        The sample period and Q's cut-off.
+    where : (N,) ndarray, optional
+        W, in [0, 1]: how freely u_c may change at each sample (0: not at all); 1 by default.
+
+    Returns
+    -------
+    (N,) ndarray, V
+    """
+    from scipy.signal import fftconvolve
+    from scipy.sparse.linalg import LinearOperator, cg
+
     n = error_mm.shape[0]
     h = impulse_response_mm_per_V(model)
-    nfft = 1 << int(np.ceil(np.log2(n + h.shape[0])))
-    H = np.fft.rfft(h, nfft)
-    lam = LINEAR_REGULARISER * float(np.max(np.abs(H))) ** 2
+    w = np.ones(n) if where is None else np.asarray(where, dtype=float)
+    lam = LINEAR_REGULARISER * float(np.max(np.abs(np.fft.rfft(h)))) ** 2
     e = zero_phase_lowpass(error_mm, cutoff_Hz, Ts_s)
-    return gain * np.fft.irfft(np.conj(H) * np.fft.rfft(e, nfft) / (np.abs(H) ** 2 + lam),
-                               nfft)[:n]
+
+    def H(x):
+        return fftconvolve(x, h)[:n]
+
+    def Ht(y):
+        return fftconvolve(y[::-1], h)[:n][::-1]
+
+    normal = LinearOperator((n, n), matvec=lambda x: w * Ht(H(w * x)) + lam * x,
+                            dtype=float)
+    x, _ = cg(normal, w * Ht(e), rtol=CG_RTOL, atol=0.0, maxiter=CG_ITERATIONS)
+    return gain * w * x
 
 
 def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
@@ -186,9 +217,7 @@ def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
 
 def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
            table_uc_V: np.ndarray | None = None, *, gain: float = DEFAULT_GAIN,
-           cutoff_Hz: Sequence[float] | None = None, solver: str | None = None,
-           executor=None, jobs: int = 1,
-           progress: Callable[[int, int], None] | None = None) -> Refinement:
+           cutoff_Hz: Sequence[float] | None = None) -> Refinement:
     """New tables from aligned runs of one table.
 
     Parameters
@@ -196,29 +225,20 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     reference : Reference
         R(k), (N, 3) mm: what the table was computed on (the program's reference).
     machine : Machine
-        The nominal model and NMPFP settings (the same as the table's).
+        The nominal model and ``nmpfp.du_max_V``, the Δū bound of the new table.
     runs : sequence of AlignedRun
         One or more logs of the table, aligned (:func:`postproc.refine.align.align_run`).
     table_uc_V : (N, 3) ndarray, optional
-        The table the runs played, kept on guarded axes; None: the first run's logged u_c.
+        The table the runs played, which the step changes; None: the first run's logged u_c.
     gain : float
         γ in (0, 1].
     cutoff_Hz : sequence of 3 floats, optional
         The learning filter's cut-off per axis; default :func:`learning_cutoff_Hz`.
-    solver : str, optional
-        The SCP back end; None: the main job's (:data:`postproc.nmpfp.qp.DEFAULT_SOLVER`).
-    executor, jobs, progress
-        As :func:`postproc.nmpfp.compensate.compensate`.
 
     Returns
     -------
     Refinement
     """
-    from postproc.nmpfp.compensate import compensate
-    from postproc.nmpfp.qp import DEFAULT_SOLVER
-
-    solver = DEFAULT_SOLVER if solver is None else solver
-
     if not 0.0 < gain <= 1.0:
         raise InputError(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
     if not runs:
@@ -231,61 +251,56 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     moving = np.ptp(R, axis=0) > MOVING_MM
     cut = np.array([learning_cutoff_Hz(m) for m in models] if cutoff_Hz is None
                    else cutoff_Hz, dtype=float)
-    d = np.zeros((n, 3))
-    model_old = np.zeros((n, 3))           # mean over runs of P_m(u_j)
-    meas = np.zeros((n, 3))
-    ideal = np.zeros((n, 3))
+    du_max = machine.nmpfp.du_max_V
+    meas = R.copy()
+    learned = np.zeros((n, 3))
+    predicted = np.zeros((n, 3))
+    u_new = old.copy()
+    kept = np.zeros(3, dtype=bool)
     for j, m in enumerate(models):
-        ideal[:, j] = simulate_axis(m, R[:, j], friction=False).position_mm     # P*, eq. (9)
         if not moving[j]:
-            meas[:, j] = R[:, j]
-            model_old[:, j] = R[:, j]
             continue
         for r in runs:
             if not r.present[j]:
                 raise InputError(f"{r.source}: axis {AXIS_NAMES[j]} moves in the program but "
                                  f"the log has no columns for it")
-            pm = simulate_axis(m, R[:, j], r.uc_V[:, j]).position_mm
-            model_old[:, j] += pm / len(runs)
-            meas[:, j] += r.meas_mm[:, j] / len(runs)
-            d[:, j] += (r.meas_mm[:, j] - pm) / len(runs)
-        d[:, j] = zero_phase_lowpass(d[:, j], cut[j], Ts)
-    # eq. (14)'s target P* becomes R: the run's error is R − P, friction-free lag included
-    offset = ideal - gain * R - (1.0 - gain) * model_old + gain * d
-    offset[:, ~moving] = 0.0
-    comp = compensate(reference, machine, executor=executor, jobs=jobs, solver=solver,
-                      progress=progress, target_offset_mm=offset)
-    u_new = comp.u_c_V.copy()
-    predicted = np.zeros((n, 3))
-    learned = (R - (model_old + d)) * 1e3
-    kept = np.zeros(3, dtype=bool)
-    du_max = machine.nmpfp.du_max_V
-    for j, m in enumerate(models):
-        if not moving[j]:
-            continue
-        rest = R[:, j] - (simulate_axis(m, R[:, j], u_new[:, j]).position_mm + d[:, j])
-        u_lin = rate_limited(u_new[:, j] + linear_step(m, rest, gain, Ts, cut[j]), du_max)
-        rest_lin = rest - linear_response_mm(m, u_lin - u_new[:, j])
-        if np.abs(rest_lin).max() < np.abs(rest).max():
-            u_new[:, j], rest = u_lin, rest_lin
-        predicted[:, j] = rest * 1e3
+        meas[:, j] = np.mean([r.meas_mm[:, j] for r in runs], axis=0)
+        e = R[:, j] - meas[:, j]
+        learned[:, j] = zero_phase_lowpass(e, cut[j], Ts) * 1e3
+        du = learning_step(m, e, gain, Ts, cut[j], learning_weight(R[:, j]))
+        u = rate_limited(old[:, j] + du, du_max)
+        predicted[:, j] = learned[:, j] - linear_response_mm(m, u - old[:, j]) * 1e3
         if np.abs(predicted[:, j]).max() >= np.abs(learned[:, j]).max():
             kept[j] = True
-            u_new[:, j] = old[:, j]
-            predicted[:, j] = (R[:, j] - (simulate_axis(m, R[:, j], old[:, j]).position_mm
-                                          + d[:, j])) * 1e3
-    if kept.any() or not np.array_equal(u_new, comp.u_c_V):
-        err = np.empty((n, 3))
-        for j, m in enumerate(models):
-            err[:, j] = (R[:, j] - simulate_axis(m, R[:, j], u_new[:, j]).position_mm) * 1e3
-        stats = dict(comp.stats, kept_axes=[AXIS_NAMES[j] for j in np.flatnonzero(kept)])
-        for j, a in enumerate(AXIS_NAMES):
-            if a in stats.get("axes", {}):
-                stats["axes"][a] = dict(stats["axes"][a],
-                                        error_comp_max_um=float(np.abs(err[:, j]).max()))
-        comp = Compensation(reference=reference, u_c_V=u_new, error_none_um=comp.error_none_um,
-                            error_comp_um=err, stats=stats)
+            predicted[:, j] = learned[:, j]
+        else:
+            u_new[:, j] = u
+    comp = nominal_compensation(reference, machine, u_new, kept)
     shifts = np.array([r.table_shift_s for r in runs])
     return Refinement(compensation=comp, measured_um=(R - meas) * 1e3, predicted_um=predicted,
-                      learned_um=learned, discrepancy_mm=d, kept=kept, moving=moving,
-                      cutoff_Hz=cut, gain=float(gain), table_shift_s=shifts)
+                      learned_um=learned, kept=kept, moving=moving, cutoff_Hz=cut,
+                      gain=float(gain), table_shift_s=shifts)
+
+
+def nominal_compensation(reference: Reference, machine: Machine, u_c_V: np.ndarray,
+                         kept: np.ndarray) -> Compensation:
+    """The new table as a :class:`Compensation`, its errors the nominal model's (whole run).
+
+    ``stats`` (the report's ``solver``): the method, Δū, the kept axes and per axis the
+    nominal model's max error without and with the table and the table's largest step.
+    """
+    R = np.asarray(reference.position_mm, dtype=float)
+    err_none = np.empty_like(R)
+    err_comp = np.empty_like(R)
+    axes = {}
+    for j, m in enumerate(machine_models(machine)):
+        err_none[:, j] = (R[:, j] - simulate_axis(m, R[:, j]).position_mm) * 1e3
+        err_comp[:, j] = (R[:, j] - simulate_axis(m, R[:, j], u_c_V[:, j]).position_mm) * 1e3
+        du = np.abs(np.diff(u_c_V[:, j]))
+        axes[m.name] = {"error_none_max_um": float(np.abs(err_none[:, j]).max()),
+                        "error_comp_max_um": float(np.abs(err_comp[:, j]).max()),
+                        "max_abs_du_V": float(du.max()) if du.size else 0.0}
+    stats = {"method": "refine", "du_max_V": machine.nmpfp.du_max_V,
+             "kept_axes": [AXIS_NAMES[j] for j in np.flatnonzero(kept)], "axes": axes}
+    return Compensation(reference=reference, u_c_V=np.asarray(u_c_V, dtype=float),
+                        error_none_um=err_none, error_comp_um=err_comp, stats=stats)

@@ -18,7 +18,9 @@ from postproc.identify.log import IdentLog, LogFileError, read_run_log, write_lo
 from postproc.job import program_reference
 from postproc.nmpfp.compensate import compensate
 from postproc.refine.align import align_run, table_shift
-from postproc.refine.learn import (CUTOFF_SHARE, learning_cutoff_Hz, refine,
+from postproc.refine.learn import (CUTOFF_SHARE, LINEAR_REGULARISER, REST_WEIGHT,
+                                   impulse_response_mm_per_V, learning_cutoff_Hz,
+                                   learning_step, learning_weight, linear_response_mm, refine,
                                    zero_phase_lowpass)
 from postproc.refine.virtual import run_table
 
@@ -106,7 +108,7 @@ def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
         errors.append(np.abs(run.error_um).max(0))
         if it == 2:
             break
-        res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
+        res = refine(ref, mill, [align_run(run.log, ref, table)], table)
         assert not res.kept[moving].any()
         pred = np.abs(res.predicted_um).max(0)
         table = res.compensation.u_c_V
@@ -117,26 +119,51 @@ def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
 
 
 def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better(mill, job, monkeypatch):
-    """An optimiser result that would make Y worse (here: Y's table tripled) is not used on
-    Y; X takes the new table."""
-    import postproc.nmpfp.compensate as nc
+    """A learning step that would make Y worse (here: Y's step reversed) is not used on Y;
+    X takes the new table."""
+    import postproc.refine.learn as rl
     _, ref, table = job
     run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
-    real = nc.compensate
+    real = rl.learning_step
+    calls = []
 
-    def worse_on_y(*args, **kwargs):
-        c = real(*args, **kwargs)
-        u = c.u_c_V.copy()
-        u[:, 1] *= 3.0
-        return dataclasses.replace(c, u_c_V=u)
-    monkeypatch.setattr(nc, "compensate", worse_on_y)
-    res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
+    def reversed_on_y(*args, **kwargs):
+        du = real(*args, **kwargs)
+        calls.append(len(calls))
+        return -3.0 * du if len(calls) == 2 else du
+    monkeypatch.setattr(rl, "learning_step", reversed_on_y)
+    res = refine(ref, mill, [align_run(run.log, ref, table)], table)
     assert res.kept.tolist() == [False, True, False]
     np.testing.assert_array_equal(res.compensation.u_c_V[:, 1], table[:, 1])
     assert not np.array_equal(res.compensation.u_c_V[:, 0], table[:, 0])
     assert res.compensation.stats["kept_axes"] == ["Y"]
     with pytest.raises(ValueError, match="gain"):
         refine(ref, mill, [align_run(run.log, ref, table)], table, gain=1.5)
+
+
+def test_learning_step_is_the_regularised_least_squares_step_and_keeps_rests(mill):
+    """On a short signal the CG step equals the dense solution of
+    (W HᵀH W + λ I) x = W Hᵀ Q(e), Δu = γ W x; where W = 0 (a rest) u_c does not change."""
+    m = machine_models(mill)[0]
+    n = 600
+    k = np.arange(n)
+    R = np.where(k < 200, 0.0, np.where(k < 400, (k - 200) * 1e-3, 0.2))   # rest, ramp, rest
+    e = 1e-3 * np.sin(k / 30.0) * (k > 150)
+    w = learning_weight(R)
+    assert w[0] == REST_WEIGHT and w[300] == 1.0 and w[-1] == REST_WEIGHT
+    assert w[199] == REST_WEIGHT and w[200] == w[201] == 1.0      # the first move: 200 -> 201
+    w[w < 1.0] = 0.0                                               # rests held
+    cut = learning_cutoff_Hz(m)
+    du = learning_step(m, e, 0.7, 1e-3, cut, w)
+    h = impulse_response_mm_per_V(m)[:n]
+    H = np.array([[h[i - j] if i >= j else 0.0 for j in range(n)] for i in range(n)])
+    lam = LINEAR_REGULARISER * float(np.max(np.abs(np.fft.rfft(impulse_response_mm_per_V(m))))) ** 2
+    W = np.diag(w)
+    x = np.linalg.solve(W @ H.T @ H @ W + lam * np.eye(n), W @ H.T @ zero_phase_lowpass(e, cut, 1e-3))
+    np.testing.assert_allclose(du, 0.7 * W @ x, atol=1e-3 * np.abs(du).max())   # CG to rtol 1e-6
+    assert np.all(du[w == 0.0] == 0.0) and np.abs(du[w == 1.0]).max() > 0.0
+    # H as the loop's convolution: the same as simulating the friction-free loop
+    np.testing.assert_allclose(H @ du, linear_response_mm(m, du), atol=1e-12)
 
 
 def _shop(tmp_path, root, mill, job, shift_s=0.001):
@@ -214,7 +241,7 @@ def test_several_logs_are_averaged(mill, job):
             for s, k, lead in ((-0.001, 21, 60), (0.0015, 22, 140))]
     aligned = [align_run(r.log, ref, table) for r in runs]
     assert [a.start for a in aligned] == [60, 140]
-    res = refine(ref, mill, aligned, table, solver="piqp")
+    res = refine(ref, mill, aligned, table)
     R = ref.position_mm
     mean_meas = (aligned[0].meas_mm + aligned[1].meas_mm) / 2
     moving = np.ptp(R, axis=0) > 0
