@@ -40,7 +40,7 @@ from postproc.identify.log import read_run_log, write_log  # noqa: E402
 from postproc.job import program_reference  # noqa: E402
 from postproc.nmpfp.compensate import compensate  # noqa: E402
 from postproc.refine.align import align_run  # noqa: E402
-from postproc.refine.learn import DEFAULT_GAIN, refine  # noqa: E402
+from postproc.refine.learn import refine  # noqa: E402
 from postproc.refine.virtual import run_table  # noqa: E402
 
 PROGRAMS = ("circle3d", "fan", "pocket", "drill_pocket")
@@ -68,9 +68,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--programs", default=",".join(PROGRAMS))
     ap.add_argument("--plants", default=",".join(PLANTS))
-    ap.add_argument("--gain", type=float, default=DEFAULT_GAIN)
+    ap.add_argument("--gain", type=float, default=None,
+                    help="γ (default: refine's per axis, postproc.refine.learn)")
     ap.add_argument("--solver", default="piqp",
-                    help="NMPFP back end (default piqp, the figures in the README; the main job's is "
+                    help="NMPFP back end of the main job and of refine (default piqp, the figures in the README; the main job's is "
                          "postproc.nmpfp.qp.DEFAULT_SOLVER)")
     ap.add_argument("--start-scenarios", default=None, metavar="S[,S...]",
                     help="the main job's nmpfp.start_scenarios, e.g. 0.0 (default: mill.yaml's)")
@@ -119,7 +120,8 @@ def main(argv=None) -> int:
                     aligned = align_run(log, ref, table, prog, "the table")
                     assert aligned.start == run.lead, (aligned.start, run.lead)
                     shifts.append(aligned.table_shift_s)
-                    res = refine(ref, machine, [aligned], table, gain=args.gain)
+                    res = refine(ref, machine, [aligned], table, gain=args.gain,
+                                 solver=args.solver)
                     table = res.compensation.u_c_V
                 m = np.array(maxes)                # none, nmpfp, refine 1, refine 2
                 red = 100 * (1 - m / np.where(m[0] > 0, m[0], 1))

@@ -10,9 +10,11 @@ the control signal and the u_c actually applied), then refines: each log is foun
 time by its commanded path (not its clock) and must be the program's (refused
 otherwise, naming the axis, time, line and values), its u_c must be the table's (up to
 a few ms of shift), and no drive signal may be clipped. The error the run left is
-learned (postproc.refine.learn: filtered, times the gain --gain) by one norm-optimal
-step through the friction-free closed loop on the table, within the Δū bound (the
-linuxcnc writer's ``du_max_V`` when its tables are written, else ``nmpfp.du_max_V``). An
+learned (postproc.refine.learn: filtered, times the gain --gain): on an axis with long
+rests by one norm-optimal step through the friction-free closed loop on the table, on
+the others by NMPFP again with its target moved by what the model did not predict, then
+that step; within the Δū bound (the linuxcnc writer's ``du_max_V`` when its tables are
+written, else ``nmpfp.du_max_V``). An
 axis whose next run is not predicted better keeps its table (said on stderr). Several
 logs of the same table are averaged (less noise).
 
@@ -44,14 +46,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output-dir", type=Path, default=None,
                    help="folder for the outputs (default: next to the program)")
     p.add_argument("--gain", type=float, default=None,
-                   help="learning gain γ in (0, 1] (default: postproc.refine.learn.DEFAULT_GAIN)")
+                   help="learning gain γ in (0, 1] (default: postproc.refine.learn's DEFAULT_GAIN "
+                        "on axes with long rests, MODEL_GAIN on the others)")
     p.add_argument("--writers", default=None,
                    help="comma-separated writers (default: the machine file's controller.writers)")
     p.add_argument("--dac-limit-V", type=float, default=10.0, dest="dac_limit_V",
                    help="the drives' output limit: a log reaching it is clipped and refused "
                         "(default 10 V)")
     p.add_argument("--jobs", type=int, default=None,
-                   help="accepted as in the main job (the learning step runs in this process)")
+                   help="local worker processes (default: the number of cores)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the report PNG")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
 
@@ -102,15 +105,14 @@ def run_refine(args: argparse.Namespace) -> str:
     from postproc.identify.log import read_run_log
     from postproc.job import program_reference
     from postproc.outputs import check_writers
-    from postproc.progress import warn
+    from postproc.progress import Progress, warn
     from postproc.refine.align import CMD_TOLERANCE_MM, align_run
-    from postproc.refine.learn import DEFAULT_GAIN, refine
+    from postproc.refine.learn import refine
 
     t0 = time.perf_counter()
     machine = load_machine(args.machine)
-    gain = DEFAULT_GAIN if args.gain is None else args.gain
-    if not 0.0 < gain <= 1.0:
-        raise InputError(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
+    if args.gain is not None and not 0.0 < args.gain <= 1.0:
+        raise InputError(f"--gain: the learning gain must be in (0, 1], got {args.gain:g}")
     if not args.dac_limit_V > 0:
         raise InputError(f"--dac-limit-V: must be > 0, got {args.dac_limit_V:g}")
     writers = (tuple(w.strip() for w in args.writers.split(",") if w.strip())
@@ -123,7 +125,7 @@ def run_refine(args: argparse.Namespace) -> str:
         du_stream = options(machine)["du_max_V"]
         if du_stream is not None:           # the stream's own Δū (controller.linuxcnc)
             machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_stream)))
-    job_options(args)                      # --jobs checked as in the main job
+    jobs, _ = job_options(args)
     out_dir = args.output_dir if args.output_dir is not None else args.program.parent
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"-o: {out_dir} is not a folder")
@@ -158,7 +160,8 @@ def run_refine(args: argparse.Namespace) -> str:
         runs.append(align_run(log, reference, table, args.program.name,
                               str(table_path) if table_path is not None else "the table"))
     t_read = time.perf_counter() - t0
-    res = refine(reference, machine, runs, table, gain=gain)
+    res = refine(reference, machine, runs, table, gain=args.gain, jobs=jobs,
+                 progress=Progress("refine", args.quiet))
     for j in np.flatnonzero(res.kept):
         warn(f"axis {AXIS_NAMES[j]}: the new table is not predicted to beat the logged run "
              f"(max {np.abs(res.learned_um[:, j]).max():.2f} µm): keeping the table it ran")
@@ -178,7 +181,8 @@ def run_refine(args: argparse.Namespace) -> str:
                                ("next run (predicted)", res.predicted_um))}
     about = {"logs": [str(p) for p in args.log],
              "table": str(table_path) if table_path is not None else None,
-             "gain": res.gain,
+             "gain": {a: float(res.gain[j]) for j, a in enumerate(AXIS_NAMES)},
+             "through_model_axes": [AXIS_NAMES[j] for j in np.flatnonzero(res.through_model)],
              "cutoff_Hz": {a: float(res.cutoff_Hz[j]) for j, a in enumerate(AXIS_NAMES)},
              "kept_axes": [AXIS_NAMES[j] for j in np.flatnonzero(res.kept)],
              "log_start_rows": [r.start for r in runs],

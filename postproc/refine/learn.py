@@ -2,48 +2,61 @@
 
 A production part repeats its tracking error from run to run, so the error a logged run
 leaves, e_j = R − P_j (the commanded path minus the measured one, averaged over the logs
-of the table: noise down), is what the next table must remove. The update is one
-norm-optimal ILC step through the friction-free closed loop (eq. 9), whose response
-H from u_c to P is what a sliding drive does to a change of its table to first order
-(a Coulomb level does not depend on u_c; eq. 7 while sliding)::
+of the table: noise down), is what the next table must remove. Two updates, per axis:
+
+**Axes with long rests** (more than one NMPFP chunk, :func:`postproc.nmpfp.compensate.split_at_rests`):
+one norm-optimal ILC step on the table through the friction-free closed loop (eq. 9),
+whose response H from u_c to P is what a sliding drive does to a change of its table to
+first order (a Coulomb level does not depend on u_c; eq. 7 while sliding)::
 
     Δu = γ · W · argmin_x ‖Q(e_j) − H·W·x‖² + λ‖x‖²,    λ = LINEAR_REGULARISER · max|H(f)|²
-    u_{j+1} = Π_Δū(u_j + Δu)
+    u_{j+1} = Π_Δū(u_j + Δu),    predicted: Q(e_j) − H·(u_{j+1} − u_j)
 
 * Q is a zero-phase low-pass (Butterworth forwards and backwards: no lag added to what
   is learned) at the frequency where the axis' response to u_c has fallen to
   CUTOFF_SHARE of its peak: above it a table can hardly move the axis (the Δū bound
   adds to that), so what a log shows there is measurement noise and timing jitter.
 * W is 1 where the axis' reference moves and REST_WEIGHT where it is still (a change
-  there costs λ/REST_WEIGHT²): the update changes the table mostly while the axis moves. On a rest the friction-free loop is wrong and so
-  is eq. (7)'s stick (a real drive creeps under u_c, or stays stuck and winds its
-  integrator), and a small change of the u_c held through a rest moves the next
-  break-away by milliseconds, which the linear step cannot see (benchmarks/refine.py:
-  a 0.05 V change over a rest of pocket turned a +3 µm start into −21 µm); what the
-  table does at rests and at the push before a start stays as the run had it.
+  there costs λ/REST_WEIGHT²). On a rest the friction-free loop is wrong and so is eq.
+  (7)'s stick (a real drive creeps under u_c, or stays stuck and winds its integrator),
+  and a small change of the u_c held through a rest moves the next break-away by
+  milliseconds, which the linear step cannot see.
 * γ (``--gain``, DEFAULT_GAIN) is the share of the error removed per run; λ keeps the
   step finite where H vanishes (the integrator: H(0) = 0). The step is solved by
-  conjugate gradients with H and Hᵀ as FFT convolutions with the loop's impulse
-  response.
+  conjugate gradients, H and Hᵀ as FFT convolutions with the loop's impulse response.
 * Π_Δū follows u_j + Δu as closely as the Δū bound allows, ending at zero at that rate.
 
-This replaced a model-correction design that ran NMPFP again with its target moved by
-d = P_meas − P_model(u_j) (session 4): its predictor, eq. (7)'s rigid stick, is blind
-where a real drive creeps, and on pocket it removed the pre-start pushes that worked
-(README: refine). The target is the commanded path R, not eq. (14)'s ideal motion P*:
-a run's error is R − P, and the friction-free lag R − P* alone can exceed what a 90 %
-reduction leaves.
+Model-correction through NMPFP, the session-4 design, is wrong there: its predictor, eq.
+(7)'s rigid stick, winds the integrator up over a rest where a real drive creeps, and on
+pocket it removed the pre-start pushes that worked (README: refine).
 
-**Guard rail.** Per axis, the next run's error predicted by the same linear model,
-Q(e_j) − H·(u_{j+1} − u_j), must be below the run's own, Q(e_j); otherwise the axis
-keeps the table it ran with, and the result says so. The prediction trusts the
-linear model; a knife edge at a break-away (a rigid stick, backlash) is not in it.
+**Axes without long rests**: the model's state along the run is right (a drive starts
+from rest), and the stick-slip at reversals, which the linear step cannot see (a stuck
+axis does not answer a small change of u_c), is in the model. With u_j the u_c the run
+applied, P_m(u_j) the nominal model's prediction and d = Q(P_j − P_m(u_j)) what the model
+does not capture, NMPFP runs again (same windows, Δū bound and SCP) with its cost's target
+moved (:func:`postproc.nmpfp.compensate.compensate`, ``target_offset_mm``)::
+
+    o = P* − γ·R − (1 − γ)·P_m(u_j) + γ·d        min ‖1e3·(P_m(u) − P* + o)‖²
+
+i.e. the model is steered to P_m(u) = P_m(u_j) + γ·(R − P_j), whose fixed point is
+P_j = R for any γ in (0, 1] (MODEL_GAIN by default: γ = 1 overshoots). What is still
+predicted, R − (P_m(u) + d), then gets one linear step as above (W = 1), kept where it
+lowers its own predicted max.
+
+Both aim at the commanded path R, not eq. (14)'s ideal motion P*: a run's error is R − P,
+and the friction-free lag R − P* alone can exceed what a 90 % reduction leaves.
+
+**Guard rail.** Per axis, the predicted next-run error must be below the logged one as the
+learning sees it, Q(e_j); otherwise the axis keeps the table it ran with, and the result
+says so. The predictions trust their models; a knife edge at a break-away (a rigid
+stick, backlash, the timing jitter of a run) is in neither.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -58,8 +71,11 @@ from postproc.refine.align import AlignedRun
 CUTOFF_SHARE = 0.1
 #: Order of the Butterworth low-pass (run forwards and backwards: twice this in effect).
 FILTER_ORDER = 2
-#: γ, the learning gain: the share of the logged error the next table is to remove.
+#: γ, the learning gain: the share of the logged error the next table is to remove, on
+#: axes with long rests (the linear step alone) and on the others (NMPFP, then the linear
+#: step): there γ = 1 overshoots (README: refine).
 DEFAULT_GAIN = 1.0
+MODEL_GAIN = 0.5
 #: λ of the learning step relative to max|H(f)|².
 LINEAR_REGULARISER = 0.01
 #: Samples of the friction-free impulse response (the slowest closed-loop mode is the
@@ -86,14 +102,17 @@ class Refinement:
     measured_um : (N, 3) ndarray
         R − P measured in the log(s), the mean over the logs, µm.
     predicted_um : (N, 3) ndarray
-        Q(R − P) − H·(u_new − u_old): the next run's error as the learning predicts it, µm.
+        The next run's error as the learning predicts it (module docstring), µm.
     learned_um : (N, 3) ndarray
         Q(R − P): the logged error as the learning sees it (filtered), µm.
     kept : (3,) bool
         Axes that keep the table they ran with (the guard rail).
     moving : (3,) bool
+    through_model : (3,) bool
+        Axes learned through NMPFP (no long rest), the others by the linear step alone.
     cutoff_Hz : (3,) ndarray
-    gain : float
+    gain : (3,) ndarray
+        γ per axis.
     table_shift_s : (n_logs, 3) ndarray
         Where each run's table ran against the motion (NaN unchecked).
     """
@@ -104,8 +123,9 @@ class Refinement:
     learned_um: np.ndarray
     kept: np.ndarray
     moving: np.ndarray
+    through_model: np.ndarray
     cutoff_Hz: np.ndarray
-    gain: float
+    gain: np.ndarray
     table_shift_s: np.ndarray
 
 
@@ -216,8 +236,10 @@ def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
 
 
 def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
-           table_uc_V: np.ndarray | None = None, *, gain: float = DEFAULT_GAIN,
-           cutoff_Hz: Sequence[float] | None = None) -> Refinement:
+           table_uc_V: np.ndarray | None = None, *, gain: float | None = None,
+           cutoff_Hz: Sequence[float] | None = None, solver: str | None = None,
+           executor=None, jobs: int = 1,
+           progress: Callable[[int, int], None] | None = None) -> Refinement:
     """New tables from aligned runs of one table.
 
     Parameters
@@ -230,16 +252,21 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
         One or more logs of the table, aligned (:func:`postproc.refine.align.align_run`).
     table_uc_V : (N, 3) ndarray, optional
         The table the runs played, which the step changes; None: the first run's logged u_c.
-    gain : float
-        γ in (0, 1].
+    gain : float, optional
+        γ in (0, 1]; default MODEL_GAIN on axes without long rests, DEFAULT_GAIN on the others.
     cutoff_Hz : sequence of 3 floats, optional
         The learning filter's cut-off per axis; default :func:`learning_cutoff_Hz`.
+    solver : str, optional
+        NMPFP's back end for axes without long rests; None: the main job's
+        (:data:`postproc.nmpfp.qp.DEFAULT_SOLVER`).
+    executor, jobs, progress
+        As :func:`postproc.nmpfp.compensate.compensate` (axes without long rests only).
 
     Returns
     -------
     Refinement
     """
-    if not 0.0 < gain <= 1.0:
+    if gain is not None and not 0.0 < gain <= 1.0:
         raise InputError(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
     if not runs:
         raise InputError("refine needs at least one log")
@@ -251,35 +278,87 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     moving = np.ptp(R, axis=0) > MOVING_MM
     cut = np.array([learning_cutoff_Hz(m) for m in models] if cutoff_Hz is None
                    else cutoff_Hz, dtype=float)
+    from postproc.nmpfp.compensate import split_at_rests
+
     du_max = machine.nmpfp.du_max_V
     meas = R.copy()
     learned = np.zeros((n, 3))
     predicted = np.zeros((n, 3))
     u_new = old.copy()
     kept = np.zeros(3, dtype=bool)
-    for j, m in enumerate(models):
-        if not moving[j]:
-            continue
+    through_model = np.array([moving[j] and len(split_at_rests(R[:, j], machine.nmpfp)) == 1
+                              for j in range(3)])
+    gains = np.array([(MODEL_GAIN if through_model[j] else DEFAULT_GAIN) if gain is None
+                      else gain for j in range(3)], dtype=float)
+    for j in np.flatnonzero(moving):
         for r in runs:
             if not r.present[j]:
                 raise InputError(f"{r.source}: axis {AXIS_NAMES[j]} moves in the program but "
                                  f"the log has no columns for it")
         meas[:, j] = np.mean([r.meas_mm[:, j] for r in runs], axis=0)
-        e = R[:, j] - meas[:, j]
-        learned[:, j] = zero_phase_lowpass(e, cut[j], Ts) * 1e3
-        du = learning_step(m, e, gain, Ts, cut[j], learning_weight(R[:, j]))
-        u = rate_limited(old[:, j] + du, du_max)
-        predicted[:, j] = learned[:, j] - linear_response_mm(m, u - old[:, j]) * 1e3
+        learned[:, j] = zero_phase_lowpass(R[:, j] - meas[:, j], cut[j], Ts) * 1e3
+    if through_model.any():
+        _model_update(reference, machine, runs, models, through_model, gains, cut, solver,
+                      executor, jobs, progress, u_new, predicted)
+    for j, m in enumerate(models):
+        if not moving[j]:
+            continue
+        if not through_model[j]:
+            du = learning_step(m, R[:, j] - meas[:, j], gains[j], Ts, cut[j],
+                               learning_weight(R[:, j]))
+            u_new[:, j] = rate_limited(old[:, j] + du, du_max)
+            predicted[:, j] = learned[:, j] - linear_response_mm(m, u_new[:, j] - old[:, j]) * 1e3
         if np.abs(predicted[:, j]).max() >= np.abs(learned[:, j]).max():
             kept[j] = True
+            u_new[:, j] = old[:, j]
             predicted[:, j] = learned[:, j]
-        else:
-            u_new[:, j] = u
     comp = nominal_compensation(reference, machine, u_new, kept)
     shifts = np.array([r.table_shift_s for r in runs])
     return Refinement(compensation=comp, measured_um=(R - meas) * 1e3, predicted_um=predicted,
-                      learned_um=learned, kept=kept, moving=moving, cutoff_Hz=cut,
-                      gain=float(gain), table_shift_s=shifts)
+                      learned_um=learned, kept=kept, moving=moving, through_model=through_model,
+                      cutoff_Hz=cut, gain=gains, table_shift_s=shifts)
+
+
+def _model_update(reference, machine, runs, models, axes, gains, cut, solver, executor, jobs,
+                  progress, u_out, predicted_out) -> None:
+    """The model-based step on ``axes`` (module docstring), into ``u_out`` and
+    ``predicted_out`` (µm) in place."""
+    from postproc.nmpfp.compensate import compensate
+    from postproc.nmpfp.qp import DEFAULT_SOLVER
+
+    R = np.asarray(reference.position_mm, dtype=float)
+    n = R.shape[0]
+    Ts = reference.sample_period_s
+    d = np.zeros((n, 3))
+    model_old = R.copy()                   # mean over runs of P_m(u_j)
+    offset = np.zeros((n, 3))
+    for j in np.flatnonzero(axes):
+        m = models[j]
+        model_old[:, j] = 0.0
+        for r in runs:
+            pm = simulate_axis(m, R[:, j], r.uc_V[:, j]).position_mm
+            model_old[:, j] += pm / len(runs)
+            d[:, j] += (r.meas_mm[:, j] - pm) / len(runs)
+        d[:, j] = zero_phase_lowpass(d[:, j], cut[j], Ts)
+        ideal = simulate_axis(m, R[:, j], friction=False).position_mm          # P*, eq. (9)
+        # the target moved to P_m(u_j) + γ·(R − P_j): model_old + γ(R − model_old − d)
+        offset[:, j] = ideal - gains[j] * R[:, j] - (1.0 - gains[j]) * model_old[:, j] \
+            + gains[j] * d[:, j]
+    comp = compensate(reference, machine, executor=executor, jobs=jobs,
+                      solver=DEFAULT_SOLVER if solver is None else solver, progress=progress,
+                      target_offset_mm=offset)
+    du_max = machine.nmpfp.du_max_V
+    for j in np.flatnonzero(axes):
+        m = models[j]
+        u = comp.u_c_V[:, j]
+        rest = R[:, j] - (simulate_axis(m, R[:, j], u).position_mm + d[:, j])
+        # what the stick model cannot see: one linear step on what is still predicted
+        u_lin = rate_limited(u + learning_step(m, rest, gains[j], Ts, cut[j]), du_max)
+        rest_lin = rest - linear_response_mm(m, u_lin - u)
+        if np.abs(rest_lin).max() < np.abs(rest).max():
+            u, rest = u_lin, rest_lin
+        u_out[:, j] = u
+        predicted_out[:, j] = rest * 1e3
 
 
 def nominal_compensation(reference: Reference, machine: Machine, u_c_V: np.ndarray,

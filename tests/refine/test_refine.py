@@ -20,8 +20,8 @@ from postproc.nmpfp.compensate import compensate
 from postproc.refine.align import align_run, table_shift
 from postproc.refine.learn import (CUTOFF_SHARE, LINEAR_REGULARISER, REST_WEIGHT,
                                    impulse_response_mm_per_V, learning_cutoff_Hz,
-                                   learning_step, learning_weight, linear_response_mm, refine,
-                                   zero_phase_lowpass)
+                                   learning_step, learning_weight, linear_response_mm,
+                                   rate_limited, refine, zero_phase_lowpass)
 from postproc.refine.virtual import run_table
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -108,7 +108,7 @@ def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
         errors.append(np.abs(run.error_um).max(0))
         if it == 2:
             break
-        res = refine(ref, mill, [align_run(run.log, ref, table)], table)
+        res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
         assert not res.kept[moving].any()
         pred = np.abs(res.predicted_um).max(0)
         table = res.compensation.u_c_V
@@ -118,27 +118,102 @@ def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
     assert np.all(np.abs(pred - e[2])[moving] < 5.0), (pred, e[2])
 
 
-def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better(mill, job, monkeypatch):
-    """A learning step that would make Y worse (here: Y's step reversed) is not used on Y;
-    X takes the new table."""
-    import postproc.refine.learn as rl
+def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better_through_nmpfp(mill, job, monkeypatch):
+    """Without long rests (Y) NMPFP learns: an optimiser result that would make Y worse (here: Y's table tripled) is not used on
+    Y; X takes the new table."""
+    import postproc.nmpfp.compensate as nc
     _, ref, table = job
     run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
-    real = rl.learning_step
-    calls = []
+    real = nc.compensate
 
-    def reversed_on_y(*args, **kwargs):
-        du = real(*args, **kwargs)
-        calls.append(len(calls))
-        return -3.0 * du if len(calls) == 2 else du
-    monkeypatch.setattr(rl, "learning_step", reversed_on_y)
-    res = refine(ref, mill, [align_run(run.log, ref, table)], table)
+    def worse_on_y(*args, **kwargs):
+        c = real(*args, **kwargs)
+        u = c.u_c_V.copy()
+        u[:, 1] *= 3.0
+        return dataclasses.replace(c, u_c_V=u)
+    monkeypatch.setattr(nc, "compensate", worse_on_y)
+    res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
+    assert res.through_model.tolist() == [False, True, False]      # X rests while Y moves
     assert res.kept.tolist() == [False, True, False]
     np.testing.assert_array_equal(res.compensation.u_c_V[:, 1], table[:, 1])
     assert not np.array_equal(res.compensation.u_c_V[:, 0], table[:, 0])
     assert res.compensation.stats["kept_axes"] == ["Y"]
     with pytest.raises(ValueError, match="gain"):
         refine(ref, mill, [align_run(run.log, ref, table)], table, gain=1.5)
+
+
+REST_PART = """(a rest between two moves: each axis has a long rest)
+G21 G90 G94 G17
+G64 P0.01
+F1200
+G1 X6 Y3
+G4 P0.6
+G1 X0 Y0
+M2
+"""
+
+
+@pytest.fixture(scope="module")
+def rest_job(mill, tmp_path_factory):
+    """REST_PART's reference and its main-job table."""
+    p = tmp_path_factory.mktemp("rest") / "rest.nc"
+    p.write_text(REST_PART)
+    ref = program_reference(p, mill)
+    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+
+
+def test_axes_with_long_rests_learn_by_the_linear_step_and_the_guard_keeps_a_worse_one(
+        mill, rest_job, monkeypatch):
+    """Axes with a long rest take the linear step, u_c + Π(Δu) (no optimiser run); a step
+    that would make Y worse (here: Y's step reversed) is not used on Y, X takes its step."""
+    import postproc.nmpfp.compensate as nc
+    import postproc.refine.learn as rl
+    _, ref, table = rest_job
+    run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
+    aligned = align_run(run.log, ref, table)
+    monkeypatch.setattr(nc, "compensate", None)            # must not be called
+    res = refine(ref, mill, [aligned], table)
+    assert res.through_model.tolist() == [False, False, False]
+    assert not res.kept[:2].any()
+    R = ref.position_mm
+    for j in (0, 1):
+        w = learning_weight(R[:, j])
+        du = learning_step(machine_models(mill)[j], R[:, j] - aligned.meas_mm[:, j],
+                           res.gain[j], 1e-3, res.cutoff_Hz[j], w)
+        assert np.abs(du).max() > 1e-3
+        np.testing.assert_allclose(res.compensation.u_c_V[:, j],
+                                   rate_limited(table[:, j] + du, mill.nmpfp.du_max_V),
+                                   atol=1e-12)
+    assert np.abs(np.diff(res.compensation.u_c_V, axis=0)).max() <= mill.nmpfp.du_max_V + 1e-12
+    real = rl.learning_step
+    calls = []
+
+    def reversed_on_y(*args, **kwargs):
+        calls.append(None)
+        du = real(*args, **kwargs)
+        return -3.0 * du if len(calls) == 2 else du
+    monkeypatch.setattr(rl, "learning_step", reversed_on_y)
+    res = refine(ref, mill, [aligned], table)
+    assert res.kept.tolist() == [False, True, False]
+    np.testing.assert_array_equal(res.compensation.u_c_V[:, 1], table[:, 1])
+    assert res.compensation.stats["kept_axes"] == ["Y"]
+
+
+def test_two_iterations_lower_every_moving_axis_of_a_part_with_rests(mill, rest_job):
+    """The true error of each next run goes down on every moving axis of a part with a
+    long rest, with a new noise seed and timing jitter each run."""
+    _, ref, table = rest_job
+    rng = np.random.default_rng(6)
+    errors = []
+    for it in range(3):
+        run = run_table(ref, mill, STRICT, table, shift_s=float(rng.uniform(-2e-3, 2e-3)),
+                        seed=30 + it, lead=int(rng.integers(20, 200)), tail=30)
+        errors.append(np.abs(run.error_um).max(0)[:2])
+        if it == 2:
+            break
+        table = refine(ref, mill, [align_run(run.log, ref, table)], table).compensation.u_c_V
+    e = np.array(errors)
+    assert np.all(e[1] < e[0]) and np.all(e[2] < e[1]), e
 
 
 def test_learning_step_is_the_regularised_least_squares_step_and_keeps_rests(mill):
@@ -241,7 +316,7 @@ def test_several_logs_are_averaged(mill, job):
             for s, k, lead in ((-0.001, 21, 60), (0.0015, 22, 140))]
     aligned = [align_run(r.log, ref, table) for r in runs]
     assert [a.start for a in aligned] == [60, 140]
-    res = refine(ref, mill, aligned, table)
+    res = refine(ref, mill, aligned, table, solver="piqp")
     R = ref.position_mm
     mean_meas = (aligned[0].meas_mm + aligned[1].meas_mm) / 2
     moving = np.ptp(R, axis=0) > 0
