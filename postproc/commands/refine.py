@@ -91,6 +91,22 @@ def read_table(path: Path, n_axes: int = 3):
     return R, uc, float(arrays["sample_period_s"])
 
 
+def tables_machine(machine, writers: tuple[str, ...]):
+    """The machine the new tables are learned for: with the ``linuxcnc`` writer its
+    stream's own Δū (``controller.linuxcnc.du_max_V``, when set) replaces
+    ``nmpfp.du_max_V``, as in the main job (:mod:`postproc.linuxcnc.reference`)."""
+    from dataclasses import replace
+
+    if "linuxcnc" not in writers:
+        return machine
+    from postproc.writers.linuxcnc import options
+
+    du_stream = options(machine)["du_max_V"]
+    if du_stream is None:
+        return machine
+    return replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_stream)))
+
+
 def run_refine(args: argparse.Namespace) -> str:
     """The refine command; returns its summary (empty with ``--quiet``)."""
     from dataclasses import replace
@@ -120,11 +136,7 @@ def run_refine(args: argparse.Namespace) -> str:
     if not writers:
         raise InputError("--writers: give at least one writer")
     check_writers(writers, machine)
-    if "linuxcnc" in writers:
-        from postproc.writers.linuxcnc import options
-        du_stream = options(machine)["du_max_V"]
-        if du_stream is not None:           # the stream's own Δū (controller.linuxcnc)
-            machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_stream)))
+    machine = tables_machine(machine, writers)
     jobs, _ = job_options(args)
     out_dir = args.output_dir if args.output_dir is not None else args.program.parent
     if out_dir.exists() and not out_dir.is_dir():

@@ -272,6 +272,9 @@ def test_cli_refines_next_to_the_program_and_reports(tmp_path, root, mill, job, 
     info = rep["solver"]["refine"]
     assert info["table"] == str(tmp_path / "part.npz") and info["log_start_rows"] == [80]
     assert info["table_shift_ms"][0]["X"] == pytest.approx(1.0, abs=0.15)
+    assert rep["solver"]["reference"] == {"source": "postproc planner",
+                                          "du_max_V": mill.nmpfp.du_max_V}
+    assert info["through_model_axes"] == ["Y"] and set(info["gain"]) == {"X", "Y", "Z"}
     m = rep["methods"]
     for a in ("X", "Y"):
         assert (m["next run (predicted)"]["axes"][a]["max_tracking_error_um"]
@@ -324,3 +327,18 @@ def test_several_logs_are_averaged(mill, job):
                                atol=1e-9)
     assert res.table_shift_s.shape == (2, 3)
     np.testing.assert_allclose(res.table_shift_s[:, 0], [-0.001, 0.0015], atol=1.5e-4)
+
+
+def test_tables_for_the_stream_writer_take_its_own_du(tmp_path, root, mill):
+    """controller.linuxcnc.du_max_V bounds the new tables when the linuxcnc writer's are
+    written (as in the main job); otherwise, and without it, nmpfp.du_max_V does."""
+    from postproc.commands.refine import tables_machine
+    from postproc.config import load_machine
+    text = (root / "machines" / "mill.yaml").read_text().replace(
+        "\ncontroller:\n", "\ncontroller:\n  linuxcnc: {du_max_V: 0.011}\n")
+    path = tmp_path / "mill_du.yaml"
+    path.write_text(text)
+    m = load_machine(path)
+    assert tables_machine(m, ("linuxcnc", "npz")).nmpfp.du_max_V == 0.011
+    assert tables_machine(m, ("csv", "npz")).nmpfp.du_max_V == mill.nmpfp.du_max_V
+    assert tables_machine(mill, ("linuxcnc",)).nmpfp.du_max_V == mill.nmpfp.du_max_V
