@@ -3,11 +3,12 @@
     run the tables on the machine, log it (postproc.identify.log: run log with u_c)
       --align.align_run--> the log's motion found against the program's reference,
                            its u_c against the table it claims
-      --learn.refine-->    measured model error d = P_meas − P_model(u_c applied),
-                           zero-phase low-pass, learning gain γ
-                           -> NMPFP again with the cost's target moved onto R
-                           (compensate(target_offset_mm=...)), then one linear
-                           step through the friction-free loop: new tables
+      --learn.refine-->    the logged error R − P_meas, zero-phase low-pass, gain γ;
+                           axes with long rests: one norm-optimal step on the table
+                           through the friction-free loop (less freely at rests);
+                           the others: NMPFP again with its target moved by what the
+                           model missed (compensate(target_offset_mm=...)), then
+                           that step: new tables
       --guard-->           per axis, the old table where the next run is not predicted better
 
 :mod:`postproc.refine.virtual` runs a table on the virtual CNC and logs it in the same
