@@ -71,7 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gain", type=float, default=None,
                     help="γ (default: refine's per axis, postproc.refine.learn)")
     ap.add_argument("--solver", default="piqp",
-                    help="NMPFP back end of the main job and of refine (default piqp, the figures in the README; the main job's is "
+                    help="NMPFP back end of the main job and of refine (default piqp, the "
+                         "figures in the README; the main job's is "
                          "postproc.nmpfp.qp.DEFAULT_SOLVER)")
     ap.add_argument("--start-scenarios", default=None, metavar="S[,S...]",
                     help="the main job's nmpfp.start_scenarios, e.g. 0.0 (default: mill.yaml's)")

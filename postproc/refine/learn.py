@@ -4,12 +4,13 @@ A production part repeats its tracking error from run to run, so the error a log
 leaves, e_j = R − P_j (the commanded path minus the measured one, averaged over the logs
 of the table: noise down), is what the next table must remove. Two updates, per axis:
 
-**Axes with long rests** (more than one NMPFP chunk, :func:`postproc.nmpfp.compensate.split_at_rests`):
+**Axes with long rests** (more than one NMPFP chunk,
+:func:`postproc.nmpfp.compensate.split_at_rests`):
 one norm-optimal ILC step on the table through the friction-free closed loop (eq. 9),
 whose response H from u_c to P is what a sliding drive does to a change of its table to
 first order (a Coulomb level does not depend on u_c; eq. 7 while sliding)::
 
-    Δu = γ · W · argmin_x ‖Q(e_j) − H·W·x‖² + λ‖x‖²,    λ = LINEAR_REGULARISER · max|H(f)|²
+    Δu = γ · W · argmin_x ‖Q(e_j) − H·W·x‖² + λ‖x‖²,   λ = LINEAR_REGULARISER·max|H(f)|²
     u_{j+1} = Π_Δū(u_j + Δu),    predicted: Q(e_j) − H·(u_{j+1} − u_j)
 
 * Q is a zero-phase low-pass (Butterworth forwards and backwards: no lag added to what

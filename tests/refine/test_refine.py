@@ -118,9 +118,10 @@ def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
     assert np.all(np.abs(pred - e[2])[moving] < 5.0), (pred, e[2])
 
 
-def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better_through_nmpfp(mill, job, monkeypatch):
-    """Without long rests (Y) NMPFP learns: an optimiser result that would make Y worse (here: Y's table tripled) is not used on
-    Y; X takes the new table."""
+def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better_through_nmpfp(
+        mill, job, monkeypatch):
+    """Without long rests (Y) NMPFP learns: an optimiser result that would make Y worse
+    (here: Y's table tripled) is not used on Y; X takes the new table."""
     import postproc.nmpfp.compensate as nc
     _, ref, table = job
     run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
@@ -234,7 +235,8 @@ def test_learning_step_is_the_regularised_least_squares_step_and_keeps_rests(mil
     H = np.array([[h[i - j] if i >= j else 0.0 for j in range(n)] for i in range(n)])
     lam = LINEAR_REGULARISER * float(np.max(np.abs(np.fft.rfft(impulse_response_mm_per_V(m))))) ** 2
     W = np.diag(w)
-    x = np.linalg.solve(W @ H.T @ H @ W + lam * np.eye(n), W @ H.T @ zero_phase_lowpass(e, cut, 1e-3))
+    x = np.linalg.solve(W @ H.T @ H @ W + lam * np.eye(n),
+                        W @ H.T @ zero_phase_lowpass(e, cut, 1e-3))
     np.testing.assert_allclose(du, 0.7 * W @ x, atol=1e-3 * np.abs(du).max())   # CG to rtol 1e-6
     assert np.all(du[w == 0.0] == 0.0) and np.abs(du[w == 1.0]).max() > 0.0
     # H as the loop's convolution: the same as simulating the friction-free loop
