@@ -105,12 +105,14 @@ def copy_files(source: str, segs: tuple[lprog.Segment, ...], stem: str,
                "Load after the file that creates the pid loops and motion."]
     return {
         f"{stem}.linuxcnc.ngc": lprog.program_copy(source, segs, opts["digital_out"],
-                                                   opts["settle_s"], opts["rearm_m_code"]),
+                                                   opts["settle_s"], opts["rearm_m_code"],
+                                                   opts["digital_in"]),
         f"{stem}.hal": lhal.hal_text(
             len(rows), opts["digital_out"], opts["bias_pins"], opts["thread"], stream_name,
             comment, opts["preroll_s"],
             lhal.log_lines(stem, hal_signal_names(opts["log_signals"]),
-                           opts["output_scale_per_V"], opts["thread"]) if opts["log"] else None),
+                           opts["output_scale_per_V"], opts["thread"]) if opts["log"] else None,
+            digital_in=opts["digital_in"]),
         f"{stem}.rearm.hal": lhal.rearm_text(len(rows), opts["thread"], f"{stem}.stream"),
         f"{stem}.stream": buf.getvalue(),
         f"M{opts['rearm_m_code']}": lhal.REARM_SCRIPT,
@@ -191,11 +193,18 @@ def controller_reference(program_path: Path, machine: Machine, opts: dict[str, A
                          "'postproc PROGRAM --machine M' with the linuxcnc writer")
     if rec is None:
         rec = run_copy(run_files(files, stem), f"{stem}.linuxcnc.ngc", machine,
-                       max(4, opts["digital_out"] + 1), expected_s=expected_s,
+                       num_dio(opts), expected_s=expected_s,
                        progress=progress, user_ini=user_ini, ini_hal=opts["ini_hal"],
                        cmd_signals=cmd_signals(opts))
         _save(cache, rec)
-    return from_recording(rec, source, segs, program_path, cached)
+    return from_recording(rec, source, segs, program_path, cached, opts["digital_in"])
+
+
+def num_dio(opts: dict[str, Any]) -> int:
+    """Digital outs and ins the controller run's motion needs (``num_dio``): 4 at least."""
+    used = [opts["digital_out"]] + ([opts["digital_in"]] if opts["digital_in"] is not None
+                                    else [])
+    return max(4, max(used) + 1)
 
 
 def user_ini_of(opts: dict[str, Any], machine: Machine) -> lini.UserIni | None:
@@ -233,8 +242,13 @@ def ini_key(ini: lini.UserIni, ini_hal: str) -> dict[str, str]:
 
 
 def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
-                   program_path: Path, cached: bool = False) -> ControllerReference:
-    """Cut a recording to the program's motion and find its stream segments."""
+                   program_path: Path, cached: bool = False,
+                   digital_in: int | None = None) -> ControllerReference:
+    """Cut a recording to the program's motion and find its stream segments.
+
+    ``digital_in``: the option the program copy was written with (its added lines map
+    the copy's line numbers back to the user's).
+    """
     g = np.asarray(rec.gate, dtype=bool)
     edges = np.flatnonzero(np.diff(g.astype(np.int8)))
     rises = edges[~g[edges]] + 1          # first period with the gate on
@@ -244,7 +258,7 @@ def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
                          f"(rises) and {len(falls)} ends, the program copy has {len(segs)}")
     k0 = rises[0] - 1                     # one still sample first: the model starts at rest
     k1 = falls[-1]
-    copy_lines = lprog.program_copy(source, segs, 0, 0.0, 100).splitlines()
+    copy_lines = lprog.program_copy(source, segs, 0, 0.0, 100, digital_in).splitlines()
     to_source = np.zeros(len(copy_lines) + 2, dtype=np.int64)
     n_src = 0
     for i, text in enumerate(copy_lines, start=1):
@@ -268,7 +282,9 @@ def from_recording(rec: Recording, source: str, segs: tuple[lprog.Segment, ...],
 def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: int = 1,
                         executor: cf.Executor | None = None,
                         progress: Callable[[int, int], None] | None = None,
-                        du_max_V: float | None = None) -> Compensation:
+                        du_max_V: float | None = None,
+                        solver: str | None = None,
+                        lag_share: float = 0.0) -> Compensation:
     """NMPFP on each stream segment alone; u_c is zero outside them.
 
     Each segment is solved as a reference of its own (u_c starts at 0, and compensate
@@ -282,14 +298,23 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     ``du_max_V`` (``controller.linuxcnc.du_max_V``) replaces the machine file's Δū for
     the stream: LinuxCNC reverses an axis under a step of acceleration (no jerk limit),
     and u_c must swing by the friction step, d_s+ − d_s−, around the reversal.
+    ``solver``: the subproblem back end (:data:`postproc.nmpfp.qp.SOLVERS`), the
+    optimiser's default when None.
+
+    ``lag_share`` (``controller.linuxcnc.lag_share``, 0 … 1): the share of the controller's
+    own friction-free lag, R − P* (eq. 9), that u_c is also asked to remove. Eq. (14) aims
+    at P* (0); LinuxCNC plans without a jerk limit, so at each step of acceleration the
+    loop itself lags R, which friction compensation aimed at P* leaves in the part; with
+    a share s the cost's target is (1 − s)·P* + s·R (``compensate(target_offset_mm=)``).
 
     Returns
     -------
     Compensation
         ``stats`` holds ``segments``: each segment's solver statistics.
     """
-    from postproc.nmpfp.compensate import _start_states, compensate
-    from postproc.drive.model import machine_models, simulate
+    from postproc.nmpfp.compensate import compensate, start_states
+    from postproc.nmpfp.qp import DEFAULT_SOLVER
+    from postproc.drive.model import machine_models, simulate, simulate_axis
 
     if du_max_V is not None:
         machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_max_V)))
@@ -307,9 +332,17 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
         sub = Reference(t_s=ref.t_s[a:b] - ref.t_s[a], position_mm=ref.position_mm[a:b],
                         line=ref.line[a:b], sample_period_s=ref.sample_period_s,
                         source=ref.source)
-        x0 = np.array([_start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
+        x0 = np.array([start_states(m, machine.nmpfp, R[:, j], u_c[:, j], a)
                        for j, m in enumerate(models)]) if a > 0 else None
-        c = compensate(sub, machine, executor=executor, jobs=jobs, progress=progress, x0=x0)
+        offset = None
+        if lag_share:
+            # the cost's target P* − o with o = s·(P* − R), P* of the segment from rest
+            Rs = R[a:b]
+            offset = lag_share * np.stack(
+                [simulate_axis(m, Rs[:, j], friction=False).position_mm - Rs[:, j]
+                 for j, m in enumerate(models)], axis=1)
+        c = compensate(sub, machine, executor=executor, jobs=jobs, progress=progress, x0=x0,
+                       solver=solver or DEFAULT_SOLVER, target_offset_mm=offset)
         u_c[a:b] = c.u_c_V
         seg_stats.append({"start_sample": int(a), "end_sample": int(b), **c.stats})
     err_none = simulate(ref, models).error_um
@@ -334,12 +367,19 @@ def segments_uc(comp: Compensation, cref: ControllerReference) -> list[np.ndarra
 
 
 def _save(path: Path, rec: Recording) -> None:
+    """Store ``rec`` at ``path`` whole or not at all (a temporary file renamed over it);
+    a failed write (a full disk, a signal) removes its temporary file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, position_mm=rec.position_mm, bias=rec.bias, line=rec.line, gate=rec.gate,
-                 depth=rec.depth, underruns=rec.underruns, version=np.array(rec.version))
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, position_mm=rec.position_mm, bias=rec.bias, line=rec.line,
+                     gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
+                     version=np.array(rec.version))
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 def _load(path: Path, sample_period_s: float) -> Recording | None:
@@ -385,12 +425,14 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
     opts = options(machine)
     comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
-                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"])
+                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"],
+                               lag_share=opts["lag_share"])
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
             "configuration": (f"{opts['ini']} (HAL: {opts['ini_hal']})" if opts["ini"]
                               else "simulator made from the machine file"),
             "du_max_V": opts["du_max_V"] if opts["du_max_V"] is not None
             else machine.nmpfp.du_max_V,
+            "lag_share": opts["lag_share"],
             "duration_s": round(float(cref.reference.t_s[-1]), 6),
             "planner_duration_s": round(float(planned.t_s[-1]), 6),
             "segments": cref.segments.tolist()}

@@ -27,7 +27,10 @@ bit), then an end row (zeros, marker 1) at which the streamer stops until the ne
 (put it in ``[RS274NGC]USER_M_PATH``) that runs ``<stem>.rearm.hal`` next to the open
 program: the FIFO is emptied and re-filled, so a run after an aborted one starts clean.
 
-Options (``controller.linuxcnc``): ``digital_out`` (0-63, default 0),
+Options (``controller.linuxcnc``): ``digital_out`` (0-63, default 0), ``digital_in``
+(a free ``motion.digital-in-NN``, 0-63, default none: ``<stem>.hal`` nets the stream's end
+marker to it, and each segment's ``M65`` waits for it with ``M66 P<n> L3``, so however
+early task ends a settle dwell, the stream has played the segment to its end row),
 ``output_scale_per_V`` (1.0), ``bias_pins`` (axis -> pin), ``thread`` (``servo-thread``),
 ``stream_path`` (``<stem>.stream``, as ``<stem>.hal`` names it: relative to the
 configuration folder), ``rearm_m_code`` (100-199, default 150), ``preroll_s`` (default
@@ -40,7 +43,10 @@ they run as they are), ``log`` (false; true adds the run logger of ``postproc re
 ``<stem>.hal``: :func:`postproc.linuxcnc.hal.log_lines`) and ``log_signals`` (the
 configuration's signals it samples, patterns as ``postproc identify --hal-cmd`` takes;
 pncconf's names by default), ``du_max_V`` (the stream's Δū, V per servo period; the
-machine file's ``nmpfp.du_max_V`` by default).
+machine file's ``nmpfp.du_max_V`` by default), ``lag_share`` (0 … 1, default 1: the share
+of the servo loop's own friction-free lag, R − P*, that u_c removes besides friction; eq. 14
+is 0. LinuxCNC plans without a jerk limit, and at each step of acceleration the loop lags R
+by more than friction does: :func:`postproc.linuxcnc.reference.compensate_segments`).
 """
 
 from __future__ import annotations
@@ -80,9 +86,17 @@ def _log_signals(v: Any) -> str | None:
     return None
 
 
+def _share(v: Any) -> str | None:
+    problem = number(at_least=0.0)(v)
+    return problem or (None if v <= 1.0 else "must be at most 1")
+
+
 OPTIONS: dict[str, Option] = {
     "digital_out": Option(0, integer(at_least=0, at_most=63),
                           "motion.digital-out-NN that gates the stream, M62/M65 P number"),
+    "digital_in": Option(None, integer(at_least=0, at_most=63),
+                         "a free motion.digital-in-NN: each segment's M65 waits on it (M66) "
+                         "until the stream has played its end row (default: no wait)"),
     "output_scale_per_V": Option(1.0, number(nonzero=True),
                                  "controller output units per V of u_c"),
     "bias_pins": Option({"X": "pid.0.bias", "Y": "pid.1.bias", "Z": "pid.2.bias"},
@@ -102,6 +116,9 @@ OPTIONS: dict[str, Option] = {
     "du_max_V": Option(None, number(above=0.0),
                        "V per servo period, Δū of the stream (default: nmpfp.du_max_V); "
                        "LinuxCNC reverses axes under a step of acceleration"),
+    "lag_share": Option(1.0, _share,
+                        "share of the controller's own friction-free lag R - P* that u_c also "
+                        "removes (0: eq. 14 aims at P*; 1: at R); LinuxCNC steps acceleration"),
     "ini": Option("", text(), "the user's LinuxCNC INI the controller run takes its motion "
                               "settings from (relative to the machine file)"),
     "ini_hal": Option("sim", choice("sim", "user"),
