@@ -18,8 +18,10 @@ from postproc.identify.log import IdentLog, LogFileError, read_run_log, write_lo
 from postproc.job import program_reference
 from postproc.nmpfp.compensate import compensate
 from postproc.refine.align import align_run, table_shift
-from postproc.refine.learn import (CUTOFF_SHARE, learning_cutoff_Hz, refine,
-                                   zero_phase_lowpass)
+from postproc.refine.learn import (CUTOFF_SHARE, LINEAR_REGULARISER, REST_WEIGHT,
+                                   impulse_response_mm_per_V, learning_cutoff_Hz,
+                                   learning_step, learning_weight, linear_response_mm,
+                                   rate_limited, refine, zero_phase_lowpass)
 from postproc.refine.virtual import run_table
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -116,9 +118,10 @@ def test_two_iterations_on_the_strict_plant_lower_every_moving_axis(mill, job):
     assert np.all(np.abs(pred - e[2])[moving] < 5.0), (pred, e[2])
 
 
-def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better(mill, job, monkeypatch):
-    """An optimiser result that would make Y worse (here: Y's table tripled) is not used on
-    Y; X takes the new table."""
+def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better_through_nmpfp(
+        mill, job, monkeypatch):
+    """Without long rests (Y) NMPFP learns: an optimiser result that would make Y worse
+    (here: Y's table tripled) is not used on Y; X takes the new table."""
     import postproc.nmpfp.compensate as nc
     _, ref, table = job
     run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
@@ -131,12 +134,113 @@ def test_guard_rail_keeps_the_table_of_an_axis_not_predicted_better(mill, job, m
         return dataclasses.replace(c, u_c_V=u)
     monkeypatch.setattr(nc, "compensate", worse_on_y)
     res = refine(ref, mill, [align_run(run.log, ref, table)], table, solver="piqp")
+    assert res.through_model.tolist() == [False, True, False]      # X rests while Y moves
     assert res.kept.tolist() == [False, True, False]
     np.testing.assert_array_equal(res.compensation.u_c_V[:, 1], table[:, 1])
     assert not np.array_equal(res.compensation.u_c_V[:, 0], table[:, 0])
     assert res.compensation.stats["kept_axes"] == ["Y"]
     with pytest.raises(ValueError, match="gain"):
         refine(ref, mill, [align_run(run.log, ref, table)], table, gain=1.5)
+
+
+REST_PART = """(a rest between two moves: each axis has a long rest)
+G21 G90 G94 G17
+G64 P0.01
+F1200
+G1 X6 Y3
+G4 P0.6
+G1 X0 Y0
+M2
+"""
+
+
+@pytest.fixture(scope="module")
+def rest_job(mill, tmp_path_factory):
+    """REST_PART's reference and its main-job table."""
+    p = tmp_path_factory.mktemp("rest") / "rest.nc"
+    p.write_text(REST_PART)
+    ref = program_reference(p, mill)
+    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+
+
+def test_axes_with_long_rests_learn_by_the_linear_step_and_the_guard_keeps_a_worse_one(
+        mill, rest_job, monkeypatch):
+    """Axes with a long rest take the linear step, u_c + Π(Δu) (no optimiser run); a step
+    that would make Y worse (here: Y's step reversed) is not used on Y, X takes its step."""
+    import postproc.nmpfp.compensate as nc
+    import postproc.refine.learn as rl
+    _, ref, table = rest_job
+    run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
+    aligned = align_run(run.log, ref, table)
+    monkeypatch.setattr(nc, "compensate", None)            # must not be called
+    res = refine(ref, mill, [aligned], table)
+    assert res.through_model.tolist() == [False, False, False]
+    assert not res.kept[:2].any()
+    R = ref.position_mm
+    for j in (0, 1):
+        w = learning_weight(R[:, j])
+        du = learning_step(machine_models(mill)[j], R[:, j] - aligned.meas_mm[:, j],
+                           res.gain[j], 1e-3, res.cutoff_Hz[j], w)
+        assert np.abs(du).max() > 1e-3
+        np.testing.assert_allclose(res.compensation.u_c_V[:, j],
+                                   rate_limited(table[:, j] + du, mill.nmpfp.du_max_V),
+                                   atol=1e-12)
+    assert np.abs(np.diff(res.compensation.u_c_V, axis=0)).max() <= mill.nmpfp.du_max_V + 1e-12
+    real = rl.learning_step
+    calls = []
+
+    def reversed_on_y(*args, **kwargs):
+        calls.append(None)
+        du = real(*args, **kwargs)
+        return -3.0 * du if len(calls) == 2 else du
+    monkeypatch.setattr(rl, "learning_step", reversed_on_y)
+    res = refine(ref, mill, [aligned], table)
+    assert res.kept.tolist() == [False, True, False]
+    np.testing.assert_array_equal(res.compensation.u_c_V[:, 1], table[:, 1])
+    assert res.compensation.stats["kept_axes"] == ["Y"]
+
+
+def test_two_iterations_lower_every_moving_axis_of_a_part_with_rests(mill, rest_job):
+    """The true error of each next run goes down on every moving axis of a part with a
+    long rest, with a new noise seed and timing jitter each run."""
+    _, ref, table = rest_job
+    rng = np.random.default_rng(6)
+    errors = []
+    for it in range(3):
+        run = run_table(ref, mill, STRICT, table, shift_s=float(rng.uniform(-2e-3, 2e-3)),
+                        seed=30 + it, lead=int(rng.integers(20, 200)), tail=30)
+        errors.append(np.abs(run.error_um).max(0)[:2])
+        if it == 2:
+            break
+        table = refine(ref, mill, [align_run(run.log, ref, table)], table).compensation.u_c_V
+    e = np.array(errors)
+    assert np.all(e[1] < e[0]) and np.all(e[2] < e[1]), e
+
+
+def test_learning_step_is_the_regularised_least_squares_step_and_keeps_rests(mill):
+    """On a short signal the CG step equals the dense solution of
+    (W HᵀH W + λ I) x = W Hᵀ Q(e), Δu = γ W x; where W = 0 (a rest) u_c does not change."""
+    m = machine_models(mill)[0]
+    n = 600
+    k = np.arange(n)
+    R = np.where(k < 200, 0.0, np.where(k < 400, (k - 200) * 1e-3, 0.2))   # rest, ramp, rest
+    e = 1e-3 * np.sin(k / 30.0) * (k > 150)
+    w = learning_weight(R)
+    assert w[0] == REST_WEIGHT and w[300] == 1.0 and w[-1] == REST_WEIGHT
+    assert w[199] == REST_WEIGHT and w[200] == w[201] == 1.0      # the first move: 200 -> 201
+    w[w < 1.0] = 0.0                                               # rests held
+    cut = learning_cutoff_Hz(m)
+    du = learning_step(m, e, 0.7, 1e-3, cut, w)
+    h = impulse_response_mm_per_V(m)[:n]
+    H = np.array([[h[i - j] if i >= j else 0.0 for j in range(n)] for i in range(n)])
+    lam = LINEAR_REGULARISER * float(np.max(np.abs(np.fft.rfft(impulse_response_mm_per_V(m))))) ** 2
+    W = np.diag(w)
+    x = np.linalg.solve(W @ H.T @ H @ W + lam * np.eye(n),
+                        W @ H.T @ zero_phase_lowpass(e, cut, 1e-3))
+    np.testing.assert_allclose(du, 0.7 * W @ x, atol=1e-3 * np.abs(du).max())   # CG to rtol 1e-6
+    assert np.all(du[w == 0.0] == 0.0) and np.abs(du[w == 1.0]).max() > 0.0
+    # H as the loop's convolution: the same as simulating the friction-free loop
+    np.testing.assert_allclose(H @ du, linear_response_mm(m, du), atol=1e-12)
 
 
 def _shop(tmp_path, root, mill, job, shift_s=0.001):
@@ -170,6 +274,9 @@ def test_cli_refines_next_to_the_program_and_reports(tmp_path, root, mill, job, 
     info = rep["solver"]["refine"]
     assert info["table"] == str(tmp_path / "part.npz") and info["log_start_rows"] == [80]
     assert info["table_shift_ms"][0]["X"] == pytest.approx(1.0, abs=0.15)
+    assert rep["solver"]["reference"] == {"source": "postproc planner",
+                                          "du_max_V": mill.nmpfp.du_max_V}
+    assert info["through_model_axes"] == ["Y"] and set(info["gain"]) == {"X", "Y", "Z"}
     m = rep["methods"]
     for a in ("X", "Y"):
         assert (m["next run (predicted)"]["axes"][a]["max_tracking_error_um"]
@@ -222,3 +329,18 @@ def test_several_logs_are_averaged(mill, job):
                                atol=1e-9)
     assert res.table_shift_s.shape == (2, 3)
     np.testing.assert_allclose(res.table_shift_s[:, 0], [-0.001, 0.0015], atol=1.5e-4)
+
+
+def test_tables_for_the_stream_writer_take_its_own_du(tmp_path, root, mill):
+    """controller.linuxcnc.du_max_V bounds the new tables when the linuxcnc writer's are
+    written (as in the main job); otherwise, and without it, nmpfp.du_max_V does."""
+    from postproc.commands.refine import tables_machine
+    from postproc.config import load_machine
+    text = (root / "machines" / "mill.yaml").read_text().replace(
+        "\ncontroller:\n", "\ncontroller:\n  linuxcnc: {du_max_V: 0.011}\n")
+    path = tmp_path / "mill_du.yaml"
+    path.write_text(text)
+    m = load_machine(path)
+    assert tables_machine(m, ("linuxcnc", "npz")).nmpfp.du_max_V == 0.011
+    assert tables_machine(m, ("csv", "npz")).nmpfp.du_max_V == mill.nmpfp.du_max_V
+    assert tables_machine(mill, ("linuxcnc",)).nmpfp.du_max_V == mill.nmpfp.du_max_V
