@@ -232,9 +232,7 @@ def main() -> None:
                                      expected_s=float(planned.t_s[-1])))
         t_run = time.perf_counter() - t0
         refs = {"linuxcnc": (cref.reference, compensate_segments(
-                    cref, machine, jobs=args.jobs,
-                    du_max_V=options(machine)["du_max_V"],
-                    lag_share=options(machine)["lag_share"]).u_c_V),
+                    cref, machine, jobs=args.jobs).u_c_V),
                 "postproc": (planned, compensate(planned, machine, jobs=args.jobs).u_c_V)}
         for rname, (ref, uc) in refs.items():
             lag = ideal_lag(ref, machine)

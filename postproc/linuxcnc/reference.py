@@ -284,7 +284,7 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
                         progress: Callable[[int, int], None] | None = None,
                         du_max_V: float | None = None,
                         solver: str | None = None,
-                        lag_share: float = 0.0) -> Compensation:
+                        lag_share: float | None = None) -> Compensation:
     """NMPFP on each stream segment alone; u_c is zero outside them.
 
     Each segment is solved as a reference of its own (u_c starts at 0, and compensate
@@ -294,6 +294,9 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     (a pause need not settle the drive: stiction can hold it off the reference with the
     integrator loaded). The predicted errors come from simulating the nominal model over
     the whole reference with the whole, stitched u_c.
+
+    ``du_max_V`` and ``lag_share`` default (None) to the machine file's
+    ``controller.linuxcnc`` options, as the main job uses them.
 
     ``du_max_V`` (``controller.linuxcnc.du_max_V``) replaces the machine file's Δū for
     the stream: LinuxCNC reverses an axis under a step of acceleration (no jerk limit),
@@ -315,7 +318,12 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     from postproc.nmpfp.compensate import compensate, start_states
     from postproc.nmpfp.qp import DEFAULT_SOLVER
     from postproc.drive.model import machine_models, simulate, simulate_axis
+    from postproc.writers.linuxcnc import options
 
+    if du_max_V is None or lag_share is None:
+        opts = options(machine)
+        du_max_V = opts["du_max_V"] if du_max_V is None else du_max_V
+        lag_share = opts["lag_share"] if lag_share is None else lag_share
     if du_max_V is not None:
         machine = replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_max_V)))
     ref = cref.reference
@@ -426,8 +434,7 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
     opts = options(machine)
     comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
-                               progress=Progress("NMPFP", quiet), du_max_V=opts["du_max_V"],
-                               lag_share=opts["lag_share"])
+                               progress=Progress("NMPFP", quiet))
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
             "configuration": (f"{opts['ini']} (HAL: {opts['ini_hal']})" if opts["ini"]
                               else "simulator made from the machine file"),

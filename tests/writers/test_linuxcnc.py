@@ -242,7 +242,7 @@ def test_segment_is_solved_from_the_state_the_drive_is_left_in(monkeypatch):
         return real(reference, machine, **kw)
 
     monkeypatch.setattr(ncomp, "compensate", spy)
-    comp = lref.compensate_segments(cref, MACHINE)
+    comp = lref.compensate_segments(cref, MACHINE, lag_share=0.0)      # eq. 14's cost
     assert len(seen) == 2
     R = cref.reference.position_mm[:, 0]
     m = machine_models(MACHINE)[0]
