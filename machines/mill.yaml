@@ -118,8 +118,8 @@ nmpfp:                          # Section 3 and 4.1 of the paper
   # (postproc/nmpfp/compensate.py): h, settled on R with the integrator holding h × the
   # friction held at the stop (start_held: stop) or the last Coulomb level (coulomb), or
   # "model", eq. (7)'s rigid-stick rest state, whose integrator winds up over the rest.
-  # [0.0], a creeping drive's settled rest, is what the plants reward (README); it stays off
-  # until refine simulates the nominal model the same way (it simulates whole runs)
+  # [0.0], a creeping drive's settled rest, is what the creeping plants reward (README); it is
+  # off because a rigid drive (with or without backlash) does wind up its integrator there
   start_scenarios: [model]
   start_held: coulomb           # what h multiplies: coulomb | stop
 
