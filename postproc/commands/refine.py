@@ -9,9 +9,12 @@ format of postproc.identify.log: per servo period the commanded and measured pos
 the control signal and the u_c actually applied), then refines: each log is found in
 time by its commanded path (not its clock) and must be the program's (refused
 otherwise, naming the axis, time, line and values), its u_c must be the table's (up to
-a few ms of shift), and no drive signal may be clipped. What the model did not predict
-of the run is learned (postproc.refine.learn: filtered, times the gain --gain) and NMPFP
-computes the next tables, same windows and Δū bound, aimed at the commanded path. An
+a few ms of shift), and no drive signal may be clipped. The error the run left is
+learned (postproc.refine.learn: filtered, times the gain --gain): on an axis with long
+rests by one norm-optimal step through the friction-free closed loop on the table, on
+the others by NMPFP again with its target moved by what the model did not predict, then
+that step; within the Δū bound (the linuxcnc writer's ``du_max_V`` when its tables are
+written, else ``nmpfp.du_max_V``). An
 axis whose next run is not predicted better keeps its table (said on stderr). Several
 logs of the same table are averaged (less noise).
 
@@ -43,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output-dir", type=Path, default=None,
                    help="folder for the outputs (default: next to the program)")
     p.add_argument("--gain", type=float, default=None,
-                   help="learning gain γ in (0, 1] (default: postproc.refine.learn.DEFAULT_GAIN)")
+                   help="learning gain γ in (0, 1] (default: postproc.refine.learn's DEFAULT_GAIN "
+                        "on axes with long rests, MODEL_GAIN on the others)")
     p.add_argument("--writers", default=None,
                    help="comma-separated writers (default: the machine file's controller.writers)")
     p.add_argument("--dac-limit-V", type=float, default=10.0, dest="dac_limit_V",
@@ -87,6 +91,22 @@ def read_table(path: Path, n_axes: int = 3):
     return R, uc, float(arrays["sample_period_s"])
 
 
+def tables_machine(machine, writers: tuple[str, ...]):
+    """The machine the new tables are learned for: with the ``linuxcnc`` writer its
+    stream's own Δū (``controller.linuxcnc.du_max_V``, when set) replaces
+    ``nmpfp.du_max_V``, as in the main job (:mod:`postproc.linuxcnc.reference`)."""
+    from dataclasses import replace
+
+    if "linuxcnc" not in writers:
+        return machine
+    from postproc.writers.linuxcnc import options
+
+    du_stream = options(machine)["du_max_V"]
+    if du_stream is None:
+        return machine
+    return replace(machine, nmpfp=replace(machine.nmpfp, du_max_V=float(du_stream)))
+
+
 def run_refine(args: argparse.Namespace) -> str:
     """The refine command; returns its summary (empty with ``--quiet``)."""
     from dataclasses import replace
@@ -103,13 +123,12 @@ def run_refine(args: argparse.Namespace) -> str:
     from postproc.outputs import check_writers
     from postproc.progress import Progress, warn
     from postproc.refine.align import CMD_TOLERANCE_MM, align_run
-    from postproc.refine.learn import DEFAULT_GAIN, refine
+    from postproc.refine.learn import refine
 
     t0 = time.perf_counter()
     machine = load_machine(args.machine)
-    gain = DEFAULT_GAIN if args.gain is None else args.gain
-    if not 0.0 < gain <= 1.0:
-        raise InputError(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
+    if args.gain is not None and not 0.0 < args.gain <= 1.0:
+        raise InputError(f"--gain: the learning gain must be in (0, 1], got {args.gain:g}")
     if not args.dac_limit_V > 0:
         raise InputError(f"--dac-limit-V: must be > 0, got {args.dac_limit_V:g}")
     writers = (tuple(w.strip() for w in args.writers.split(",") if w.strip())
@@ -117,6 +136,7 @@ def run_refine(args: argparse.Namespace) -> str:
     if not writers:
         raise InputError("--writers: give at least one writer")
     check_writers(writers, machine)
+    machine = tables_machine(machine, writers)
     jobs, _ = job_options(args)
     out_dir = args.output_dir if args.output_dir is not None else args.program.parent
     if out_dir.exists() and not out_dir.is_dir():
@@ -152,13 +172,20 @@ def run_refine(args: argparse.Namespace) -> str:
         runs.append(align_run(log, reference, table, args.program.name,
                               str(table_path) if table_path is not None else "the table"))
     t_read = time.perf_counter() - t0
-    res = refine(reference, machine, runs, table, gain=gain, jobs=jobs,
+    res = refine(reference, machine, runs, table, gain=args.gain, jobs=jobs,
                  progress=Progress("refine", args.quiet))
     for j in np.flatnonzero(res.kept):
         warn(f"axis {AXIS_NAMES[j]}: the new table is not predicted to beat the logged run "
              f"(max {np.abs(res.learned_um[:, j]).max():.2f} µm): keeping the table it ran")
     t_learn = time.perf_counter() - t0 - t_read
     comp = res.compensation
+    # which reference the table is on, as the main job's report says (solver.reference)
+    source = ({"source": "linuxcnc", "table": str(table_path),
+               "duration_s": round(float(reference.t_s[-1]), 6),
+               "planner_duration_s": round(float(planned.t_s[-1]), 6)}
+              if reference is not planned else {"source": "postproc planner"})
+    comp = replace(comp, stats={"reference": dict(source, du_max_V=machine.nmpfp.du_max_V),
+                                **comp.stats})
     spread = machine_spread(comp, machine)
     R = reference.position_mm
     methods = {name: MethodErrors.measure(R, R - e * 1e-3, e)
@@ -166,7 +193,8 @@ def run_refine(args: argparse.Namespace) -> str:
                                ("next run (predicted)", res.predicted_um))}
     about = {"logs": [str(p) for p in args.log],
              "table": str(table_path) if table_path is not None else None,
-             "gain": res.gain,
+             "gain": {a: float(res.gain[j]) for j, a in enumerate(AXIS_NAMES)},
+             "through_model_axes": [AXIS_NAMES[j] for j in np.flatnonzero(res.through_model)],
              "cutoff_Hz": {a: float(res.cutoff_Hz[j]) for j, a in enumerate(AXIS_NAMES)},
              "kept_axes": [AXIS_NAMES[j] for j in np.flatnonzero(res.kept)],
              "log_start_rows": [r.start for r in runs],

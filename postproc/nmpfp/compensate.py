@@ -351,9 +351,31 @@ def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np
     return x, np.array([o[1] for o in out])
 
 
-def _start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
-                  s: int, x0: np.ndarray | None = None) -> np.ndarray:
-    """The (m, 4) states of :func:`_rest_states`."""
+def start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
+                 s: int, x0: np.ndarray | None = None) -> np.ndarray:
+    """The drive's actual state at sample ``s`` under ``u_c_V``, per friction model.
+
+    Parameters
+    ----------
+    model : AxisModel
+    cfg : NmpfpConfig
+        The cost's friction models (:func:`postproc.nmpfp.predict.cost_models`).
+    R_mm : (N,) ndarray
+        The axis' reference, mm.
+    u_c_V : (N,) ndarray
+        The compensation applied so far, V.
+    s : int
+        The sample whose state is wanted (e.g. a stream segment's first).
+    x0 : (m, 4) ndarray, optional
+        States at sample 0; at rest on R(0) by default.
+
+    Returns
+    -------
+    (m, 4) ndarray, (m, 5) with pre-sliding
+        [P, ω, q(s-1), R(s-1)] (and the bristle) of each friction model
+        (:func:`_rest_states`): the axis' entry of the ``x0`` that :func:`compensate`
+        takes for a reference starting at ``s``.
+    """
     return _rest_states(model, cfg, R_mm, u_c_V, s, x0)[0]
 
 
@@ -447,10 +469,10 @@ def compensate(reference: Reference, machine: Machine, *,
         reference, slow).
     progress : callable(done, total), optional
         Called as tasks complete.
-    x0 : (3, m, 4) ndarray, optional
+    x0 : (3, m, 4) ndarray or a sequence of 3 (m, 4 or 5) arrays, optional
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
-        from earlier motion, :func:`_start_states`); at rest on R(0) by default.
+        from earlier motion, :func:`start_states`); at rest on R(0) by default.
     target_offset_mm : (N, 3) ndarray, optional
         Offset o added to the cost's residual, per axis (:func:`solve_chunk`); the
         reported errors stay those of the nominal model. None: eq. (14).
