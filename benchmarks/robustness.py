@@ -14,8 +14,9 @@ and whether the issue-14 target holds there (≥ 70 % and below every baseline).
 ``--presliding UM`` sets every axis' ``friction.presliding_um`` of the machine (the optimiser's
 pre-sliding branch, :func:`postproc.drive.friction.creep`; the baselines do not read it);
 ``--presliding true`` plans NMPFP once per plant with the plant's own travel at the static
-level (:func:`plant_presliding_um`: the static level over the initial pre-sliding stiffness,
-what a perfect reversal test would find; 0 for a Stribeck plant).
+level (:func:`plant_presliding_um`: the static level over the initial pre-sliding stiffness;
+0 for a Stribeck plant), ``--presliding identified`` with what identify's reversal test finds
+on it (:func:`identified_presliding_um`).
 
 ``--cache DIR`` keeps each NMPFP table in ``DIR`` (keyed by the reference, the machine's axes
 and its ``nmpfp`` settings), so a second run on other plants does not solve again;
@@ -108,6 +109,27 @@ def plant_presliding_um(plant, machine: Machine) -> tuple[float, float, float]:
             out.append(0.0)
             continue
         out.append(ds / k * a.servo.rg_mm_per_rad * 1e3)
+    return tuple(out)
+
+
+def identified_presliding_um(plant, machine: Machine) -> tuple[float, float, float]:
+    """The travel ``postproc identify`` finds on ``plant``: the plan's reversal test played
+    on the plant, fitted as identify fits it (:func:`postproc.identify.fit.fit_presliding`),
+    with the plant's static levels (machine × friction scale) standing for the fitted d_s."""
+    from postproc.identify.fit import fit_presliding, reversal_swings
+    from postproc.identify.log import IdentLog
+    from postproc.identify.plan import REVERSAL, make_plan, plan_reference
+
+    plan = make_plan(machine)
+    plan = dataclasses.replace(plan, passes=tuple(p for p in plan.passes if p.kind == REVERSAL))
+    ref = plan_reference(plan)
+    r = simulate(ref, machine, plant)
+    log = IdentLog(ref.t_s, ref.position_mm.copy(), r.measured_mm, r.u_a_V,
+                   np.ones(3, dtype=bool), machine.sample_period_s, plant.name)
+    out = []
+    for j, (a, pa) in enumerate(zip(machine.axes, plant.axes)):
+        ds = 0.5 * (abs(a.friction.ds_pos_V) + abs(a.friction.ds_neg_V)) * pa.friction_scale
+        out.append(round(fit_presliding(reversal_swings(log, j), ds)[0], 3))
     return tuple(out)
 
 
@@ -295,9 +317,10 @@ def main(argv=None) -> None:
     ap.add_argument("--machine", type=Path, default=ROOT / "machines" / "mill.yaml")
     ap.add_argument("--nmpfp", action="append", default=[], metavar="KEY=VALUE",
                     help="override an nmpfp setting of the machine file (may be repeated)")
-    ap.add_argument("--presliding", default=None, metavar="UM|true",
+    ap.add_argument("--presliding", default=None, metavar="UM|true|identified",
                     help="the optimiser's pre-sliding travel (µm, every axis), or 'true': "
-                         "each plant's own, NMPFP planned per plant")
+                         "each plant's own (σ0), or 'identified': what identify's reversal "
+                         "test finds on each plant; NMPFP planned per plant")
     ap.add_argument("--cache", type=Path, default=None, help="folder keeping the NMPFP tables")
     ap.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     ap.add_argument("--diagnose", action="store_true",
@@ -307,7 +330,7 @@ def main(argv=None) -> None:
                     help="a tiny program on one plant, for CI: checks the benchmark runs")
     args = ap.parse_args(argv)
     machine = with_nmpfp(load_machine(args.machine), args.nmpfp)
-    per_plant = args.presliding == "true"
+    per_plant = args.presliding in ("true", "identified")
     if args.presliding is not None and not per_plant:
         machine = with_presliding(machine, float(args.presliding))
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -338,7 +361,8 @@ def main(argv=None) -> None:
             if per_plant:
                 res = None
                 for plant in plants:
-                    t = plant_presliding_um(plant, machine)
+                    t = (plant_presliding_um(plant, machine) if args.presliding == "true"
+                         else identified_presliding_um(plant, machine))
                     print(f" {plant.name}: presliding_um {', '.join(f'{v:.2f}' for v in t)}")
                     r = measure_part(reference, with_presliding(machine, t), [plant], methods,
                                      args.cache)
