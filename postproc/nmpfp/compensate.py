@@ -371,9 +371,10 @@ def start_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np
 
     Returns
     -------
-    (m, 4) ndarray
-        [P, ω, q(s-1), R(s-1)] of each friction model (:func:`_rest_states`), the ``x0``
-        that :func:`compensate` takes for a reference starting at ``s``.
+    (m, 4) ndarray, (m, 5) with pre-sliding
+        [P, ω, q(s-1), R(s-1)] (and the bristle z(s)) of each friction model
+        (:func:`_rest_states`), the ``x0`` that :func:`compensate` takes for a reference
+        starting at ``s``.
     """
     return _rest_states(model, cfg, R_mm, u_c_V, s, x0)[0]
 
