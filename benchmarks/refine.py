@@ -2,7 +2,8 @@
 
     PYTHONPATH=. python benchmarks/refine.py [--programs circle3d,fan,pocket,drill_pocket]
                                              [--plants lugre_strict,...] [--gain 1.0]
-                                             [--solver piqp] [--smoke]
+                                             [--solver piqp] [--start-scenarios 0.0]
+                                             [--smoke]
 
 For each sample program and plant: the main job's NMPFP table (on the nominal model) is
 run on the plant, logged (the run-log format, written and read back through
@@ -12,11 +13,14 @@ motion (timing jitter), and a random rest logged before and after the program (s
 log is aligned by its commanded path). Prints per axis the true max tracking error
 (µm) of: no table, the NMPFP table, refine 1, refine 2, with the reductions against no
 table, and whether any axis got worse from one iteration to the next.
+``--start-scenarios`` sets the main job's ``nmpfp.start_scenarios`` (mill.yaml: model;
+``0.0`` plans starts after rests from a settled drive, the option for a creeping machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -36,7 +40,7 @@ from postproc.identify.log import read_run_log, write_log  # noqa: E402
 from postproc.job import program_reference  # noqa: E402
 from postproc.nmpfp.compensate import compensate  # noqa: E402
 from postproc.refine.align import align_run  # noqa: E402
-from postproc.refine.learn import DEFAULT_GAIN, refine  # noqa: E402
+from postproc.refine.learn import refine  # noqa: E402
 from postproc.refine.virtual import run_table  # noqa: E402
 
 PROGRAMS = ("circle3d", "fan", "pocket", "drill_pocket")
@@ -64,15 +68,23 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--programs", default=",".join(PROGRAMS))
     ap.add_argument("--plants", default=",".join(PLANTS))
-    ap.add_argument("--gain", type=float, default=DEFAULT_GAIN)
+    ap.add_argument("--gain", type=float, default=None,
+                    help="γ (default: refine's per axis, postproc.refine.learn)")
     ap.add_argument("--solver", default="piqp",
-                    help="NMPFP back end (default piqp, the figures in the README; the main job's is "
+                    help="NMPFP back end of the main job and of refine (default piqp, the "
+                         "figures in the README; the main job's is "
                          "postproc.nmpfp.qp.DEFAULT_SOLVER)")
+    ap.add_argument("--start-scenarios", default=None, metavar="S[,S...]",
+                    help="the main job's nmpfp.start_scenarios, e.g. 0.0 (default: mill.yaml's)")
     ap.add_argument("--seed", type=int, default=19)
     ap.add_argument("--smoke", action="store_true",
                     help="a 2.7 s part (SMOKE_PART) on lugre_strict, for CI")
     args = ap.parse_args(argv)
     machine = load_machine(ROOT / "machines" / "mill.yaml")
+    if args.start_scenarios is not None:
+        scen = tuple(e if e == "model" else float(e) for e in args.start_scenarios.split(","))
+        machine = dataclasses.replace(machine, nmpfp=dataclasses.replace(
+            machine.nmpfp, start_scenarios=scen))
     programs = ["smoke"] if args.smoke else args.programs.split(",")
     plants = ["lugre_strict"] if args.smoke else args.plants.split(",")
     worst_red = {}
