@@ -32,6 +32,7 @@ as JSON ``null`` (see :func:`postproc.outputs.json_text`).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -213,6 +214,30 @@ class Report:
         return out
 
 
+def preload() -> threading.Thread:
+    """Import, in a background thread, what the main job's report and figure need.
+
+    matplotlib (the figure) and scipy.spatial (the contour error) take most of a short
+    part's fixed cost to import. The main job starts this while its process would only wait
+    for the executor's workers, and only once they are all started: a process forked while
+    another thread holds an import lock could not import that module.
+
+    Returns
+    -------
+    threading.Thread
+        Started, a daemon; importing a module it is importing waits for it.
+    """
+    def load() -> None:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+        import scipy.spatial  # noqa: F401
+
+    t = threading.Thread(target=load, name="postproc-preload", daemon=True)
+    t.start()
+    return t
+
+
 def reduction_pct(before: float, after: float) -> float:
     """Reduction from ``before`` to ``after`` in percent (0 when before is 0)."""
     return 0.0 if before == 0 else 100.0 * (before - after) / before
@@ -229,7 +254,10 @@ def job_report(comp, machine, program_path: Path, spread: Spread | None = None) 
     ref = comp.reference
     methods = {}
     for name, err in (("none", comp.error_none_um), ("nmpfp", comp.error_comp_um)):
-        methods[name] = MethodErrors.measure(ref.position_mm, ref.position_mm - err * 1e-3, err)
+        actual = err * -1e-3            # R − e·1e-3 bit for bit, one (N, 3) temporary fewer
+        actual += ref.position_mm
+        methods[name] = MethodErrors.measure(ref.position_mm, actual, err)
+        del actual
     du = np.diff(comp.u_c_V, axis=0)
     return Report(
         input=Path(program_path).name, machine=machine.name, plant="nominal",

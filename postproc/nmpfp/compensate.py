@@ -50,7 +50,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -530,7 +530,12 @@ def compensate(reference: Reference, machine: Machine, *,
                 if progress is not None:
                     progress(i + 1, len(tasks))
         else:
-            futures = [executor.submit(_task, t) for t in tasks]
+            # the longest chunks first, so that no long one is left to run alone at the end;
+            # the results go back in the tasks' order (nothing depends on the workers)
+            order = sorted(range(len(tasks)), key=lambda i: -tasks[i][2].shape[0])
+            futures = [None] * len(tasks)
+            for i in order:
+                futures[i] = executor.submit(_task, tasks[i])
             for i, f in enumerate(cf.as_completed(futures)):
                 if progress is not None:
                     progress(i + 1, len(tasks))
@@ -563,10 +568,15 @@ def compensate(reference: Reference, machine: Machine, *,
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved
             own.shutdown(cancel_futures=True)
     wall = time.perf_counter() - t0
+    # what is left of the chunks is their statistics: their u_c is in u_c, and their
+    # references are R's (an hour at 1 kHz: 0.17 GB less during the simulations below)
+    futures = f = t = t2 = r = Rc = None
+    results = [replace(r, u_c_V=np.empty(0)) for r in results]
+    tasks = [t[:2] + (None,) + t[3:8] + (None,) for t in tasks]
     err_none = np.empty((n, 3))
     err_comp = np.empty((n, 3))
-    ed_none = np.empty((n, 3))
-    ed_comp = np.empty((n, 3))
+    ed_none = np.empty(3)               # max |P − P_ideal| per axis, µm
+    ed_comp = np.empty(3)
     for j, m in enumerate(models):
         xn = None if x0 is None else x0[j][Predictor.from_model(m, cfg).nominal]
         ideal = simulate_axis(m, R[:, j], friction=False).position_mm
@@ -587,8 +597,9 @@ def compensate(reference: Reference, machine: Machine, *,
             p1 = simulate_axis(m, R[:, j], u_c[:, j], x0=xn).position_mm
         err_none[:, j] = (R[:, j] - p0) * 1e3
         err_comp[:, j] = (R[:, j] - p1) * 1e3
-        ed_none[:, j] = (p0 - ideal) * 1e3
-        ed_comp[:, j] = (p1 - ideal) * 1e3
+        ed_none[j] = np.max(np.abs((p0 - ideal) * 1e3))
+        ed_comp[j] = np.max(np.abs((p1 - ideal) * 1e3))
+        del ideal, p0, p1
     if not np.all(np.isfinite(u_c)) or not np.all(np.isfinite(err_comp)):
         raise SolverError("NMPFP produced a non-finite compensation")  # never expected
     stats = _stats(results, models, wall, n, reference.sample_period_s, solver, err_none,
@@ -627,8 +638,8 @@ def _stats(results, models, wall, n, Ts, solver, err_none, err_comp, ed_none, ed
             "error_comp_max_um": float(np.abs(err_comp[:, j]).max()),
             "error_none_rms_um": float(np.sqrt(np.mean(err_none[:, j] ** 2))),
             "error_comp_rms_um": float(np.sqrt(np.mean(err_comp[:, j] ** 2))),
-            "friction_error_none_max_um": float(np.abs(ed_none[:, j]).max()),
-            "friction_error_comp_max_um": float(np.abs(ed_comp[:, j]).max()),
+            "friction_error_none_max_um": float(ed_none[j]),
+            "friction_error_comp_max_um": float(ed_comp[j]),
         }
     return {"method": "nmpfp-nlp" if solver == NLP_SOLVER else "nmpfp", "solver": solver,
             "n_p": cfg.n_p, "n_c": cfg.n_c, "n_apply": cfg.n_apply, "du_max_V": cfg.du_max_V,
