@@ -546,23 +546,43 @@ def compensate(reference: Reference, machine: Machine, *,
         u_c = np.zeros((n, 3))
         for r in results:
             u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
-        resolved = 0
-        for i, t in enumerate(tasks):
-            m, _, Rc, _, j, s, ramp_end, _, _ = t
-            if s == 0 or ahead:
-                continue
-            x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s,
-                                   None if x0 is None else x0[j])
-            if scen != ("model",):
-                x = start_scenarios(x, R[:, j], s, m, cfg,
-                                    held if cfg.start_held == "stop" else None)
-            elif all(_settled(xi, R[s, j]) for xi in x):
-                continue
-            t2 = t[:7] + (x,) + t[8:]
-            r = _task(t2) if executor is None else executor.submit(_task, t2).result()
-            results[i] = r
-            u_c[s:s + r.u_c_V.shape[0], j] = r.u_c_V
-            resolved += 1
+        resolved = [0] * len(models)
+        stop = threading.Event()
+
+        def resolve_axis(j: int) -> None:
+            # one axis' chain, in order: each chunk's start needs the u_c before it; the
+            # axes' chains share nothing (their own column of u_c), so they run side by side
+            for i, t in enumerate(tasks):
+                m, _, _, _, ja, s, _, _, _ = t
+                if ja != j or s == 0 or ahead:
+                    continue
+                if stop.is_set():           # another chain failed, or an interrupt
+                    return
+                x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s,
+                                       None if x0 is None else x0[j])
+                if scen != ("model",):
+                    x = start_scenarios(x, R[:, j], s, m, cfg,
+                                        held if cfg.start_held == "stop" else None)
+                elif all(_settled(xi, R[s, j]) for xi in x):
+                    continue
+                t2 = t[:7] + (x,) + t[8:]
+                r = _task(t2) if executor is None else executor.submit(_task, t2).result()
+                results[i] = r
+                u_c[s:s + r.u_c_V.shape[0], j] = r.u_c_V
+                resolved[j] += 1
+
+        if executor is None:
+            for j in range(len(models)):
+                resolve_axis(j)
+        else:
+            with cf.ThreadPoolExecutor(max_workers=len(models)) as chains:
+                try:
+                    for c in [chains.submit(resolve_axis, j) for j in range(len(models))]:
+                        c.result()
+                except BaseException:
+                    stop.set()              # the chains end after their chunk in flight
+                    raise
+        resolved = sum(resolved)
     finally:
         if own is not None:
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved
@@ -570,7 +590,7 @@ def compensate(reference: Reference, machine: Machine, *,
     wall = time.perf_counter() - t0
     # what is left of the chunks is their statistics: their u_c is in u_c, and their
     # references are R's (an hour at 1 kHz: 0.17 GB less during the simulations below)
-    futures = f = t = t2 = r = Rc = None
+    futures = f = None
     results = [replace(r, u_c_V=np.empty(0)) for r in results]
     tasks = [t[:2] + (None,) + t[3:8] + (None,) for t in tasks]
     err_none = np.empty((n, 3))
