@@ -99,12 +99,25 @@ def _gate(dout: int, marker: int, prev: int) -> int:
     return (lhal.GATE_FUNCTION >> (dout + 2 * marker + 4 * prev)) & 1
 
 
+def _spy_on_compensate(monkeypatch):
+    """Record the ``x0`` each segment's compensate() gets; (that list, the real compensate)."""
+    from postproc.nmpfp import compensate as ncomp
+
+    seen = []
+    real = ncomp.compensate
+
+    def spy(reference, machine, **kw):
+        seen.append(kw.get("x0"))
+        return real(reference, machine, **kw)
+
+    monkeypatch.setattr(ncomp, "compensate", spy)
+    return seen, real
+
+
 def test_segments_start_from_the_drive_state_of_an_axis_with_presliding(tmp_path,
                                                                          monkeypatch):
     # pre-sliding on X only: X's state has the bristle as a fifth entry, Y's and Z's not,
     # and the second segment still starts from every axis' own state
-    from postproc.nmpfp import compensate as ncomp
-
     text = (ROOT / "machines" / "mill.yaml").read_text()
     key = "      omega_zero_rad_s: 0.2     # rad/s, Ω_ω\n"
     assert key in text
@@ -118,14 +131,7 @@ def test_segments_start_from_the_drive_state_of_an_axis_with_presliding(tmp_path
                     line=rec.line, gate=rec.gate, depth=rec.depth, underruns=rec.underruns,
                     sample_period_s=rec.sample_period_s, version=rec.version)
     cref = lref.from_recording(rec, PROGRAM, _segments(PROGRAM), Path("p.ngc"))
-    seen = []
-    real = ncomp.compensate
-
-    def spy(reference, machine, **kw):
-        seen.append(kw.get("x0"))
-        return real(reference, machine, **kw)
-
-    monkeypatch.setattr(ncomp, "compensate", spy)
+    seen, real = _spy_on_compensate(monkeypatch)
     comp = lref.compensate_segments(cref, m)
     assert len(seen) == 2 and [np.shape(x)[-1] for x in seen[1]] == [5, 4, 4]
     assert np.abs(comp.u_c_V[:, :2]).max() > 0.1
@@ -220,7 +226,6 @@ def test_segment_is_solved_from_the_state_the_drive_is_left_in(monkeypatch):
     # lags; over the short pause (u_c = 0) stiction holds it off the reference with the
     # integrator loaded: segment 2 must be solved from that state, not from rest
     from postproc.drive.model import machine_models, simulate_axis
-    from postproc.nmpfp import compensate as ncomp
 
     pre, on, gap, post = 5, 212, 30, 20
     x = np.concatenate([np.zeros(pre + 10), _smooth(0.0, 0.5, 200), np.full(on + gap - 200, 0.5),
@@ -234,14 +239,7 @@ def test_segment_is_solved_from_the_state_the_drive_is_left_in(monkeypatch):
     rec = Recording(position_mm=pos, bias=np.zeros((n, 3)), line=z, gate=gate, depth=z,
                     underruns=z, sample_period_s=0.001, version="test")
     cref = lref.from_recording(rec, PROGRAM, _segments(PROGRAM), Path("p.ngc"))
-    seen = []
-    real = ncomp.compensate
-
-    def spy(reference, machine, **kw):
-        seen.append(kw.get("x0"))
-        return real(reference, machine, **kw)
-
-    monkeypatch.setattr(ncomp, "compensate", spy)
+    seen, real = _spy_on_compensate(monkeypatch)
     comp = lref.compensate_segments(cref, MACHINE, lag_share=0.0)      # eq. 14's cost
     assert len(seen) == 2
     R = cref.reference.position_mm[:, 0]
