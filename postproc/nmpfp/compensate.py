@@ -320,14 +320,20 @@ def _task(args) -> ChunkResult:
 SETTLED_TOL = (1e-6, 1e-6, 1e-6)
 
 
+def _last_move(R_mm: np.ndarray, s: int) -> int | None:
+    """k of the axis' last motion before sample ``s`` (R(k+1) ≠ R(k), k + 1 < s); None if none."""
+    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
+    return int(moved[-1]) if moved.size else None
+
+
 def _start_state(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray, s: int,
                  x0: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """The actual state [P, ω, q(s-1), R(s-1)] at sample s under u_c (whole-run simulation
     from ``x0``, at rest on R(0) by default), and the friction d (V) the drive held when it
     stuck after the axis' last motion before s (eq. 7's stick: the applied u_a, u_c included)."""
     r = simulate_axis(model, R_mm[:s + 1], u_c_V[:s + 1], x0=x0)
-    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
-    stop = int(moved[-1]) + 1 if moved.size else 0
+    last = _last_move(R_mm, s)
+    stop = last + 1 if last is not None else 0
     stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop:s]) <= model.friction.omega_zero_rad_s)
     held = float(r.friction_V[stop + stuck[0]]) if stuck.size else float(r.friction_V[s - 1])
     x = [r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]]
@@ -419,8 +425,8 @@ def start_scenarios(x: np.ndarray | None, R_mm: np.ndarray, s: int, model: AxisM
     if held_V is not None:
         dc = np.asarray(held_V, dtype=float)
     else:
-        moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
-        last = float(np.sign(R_mm[moved[-1] + 1] - R_mm[moved[-1]])) if moved.size else 0.0
+        i = _last_move(R_mm, s)
+        last = float(np.sign(R_mm[i + 1] - R_mm[i])) if i is not None else 0.0
         dc = np.where(last > 0, fps[:, 2], np.where(last < 0, fps[:, 3], 0.0))     # eq. (7)
     blocks = []
     for e in cfg.start_scenarios:
@@ -598,18 +604,18 @@ def compensate(reference: Reference, machine: Machine, *,
     ed_none = np.empty(3)               # max |P − P_ideal| per axis, µm
     ed_comp = np.empty(3)
     for j, m in enumerate(models):
-        xn = None if x0 is None else x0[j][Predictor.from_model(m, cfg).nominal]
+        pred = Predictor.from_model(m, cfg)
+        xn = None if x0 is None else x0[j][pred.nominal]
         ideal = simulate_axis(m, R[:, j], friction=False).position_mm
         if ahead:
             # the plan takes every long rest to end in the nominal scenario's state (the
             # rigid stick's wound-up integrator is not what a creeping drive keeps): the
             # prediction takes it too, each chunk simulated from that state
             p0, p1 = np.empty(n), np.empty(n)
-            nom = Predictor.from_model(m, cfg).nominal
+            nom = _nominal_scenario(scen) * pred.n_models + pred.nominal
             for (s, e), t in zip(split_at_rests(R[:, j], cfg),
                                  [t for t in tasks if t[4] == j]):
-                xs = xn if s == 0 else t[7][_nominal_scenario(scen)
-                                            * Predictor.from_model(m, cfg).n_models + nom]
+                xs = xn if s == 0 else t[7][nom]
                 p0[s:e] = simulate_axis(m, R[s:e, j], x0=xs).position_mm
                 p1[s:e] = simulate_axis(m, R[s:e, j], u_c[s:e, j], x0=xs).position_mm
         else:
