@@ -56,7 +56,7 @@ stick, backlash, the timing jitter of a run) is in neither.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -345,9 +345,13 @@ def _model_update(reference, machine, runs, models, axes, gains, cut, solver, ex
         # the target moved to P_m(u_j) + γ·(R − P_j): model_old + γ(R − model_old − d)
         offset[:, j] = ideal - gains[j] * R[:, j] - (1.0 - gains[j]) * model_old[:, j] \
             + gains[j] * d[:, j]
-    comp = compensate(reference, machine, executor=executor, jobs=jobs,
-                      solver=DEFAULT_SOLVER if solver is None else solver, progress=progress,
-                      target_offset_mm=offset)
+    # NMPFP on these axes only: the others' reference held (the axes are independent, so
+    # theirs would be solved for nothing)
+    held = R.copy()
+    held[:, ~axes] = R[0, ~axes]
+    comp = compensate(replace(reference, position_mm=held), machine, executor=executor,
+                      jobs=jobs, solver=DEFAULT_SOLVER if solver is None else solver,
+                      progress=progress, target_offset_mm=offset)
     du_max = machine.nmpfp.du_max_V
     for j in np.flatnonzero(axes):
         m = models[j]
