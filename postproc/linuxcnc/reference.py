@@ -429,10 +429,10 @@ def job_compensation(program_path: Path, machine: Machine, planned: Reference, *
     from postproc.writers.linuxcnc import options
 
     bar = Progress("LinuxCNC run", quiet)
-    cref = controller_reference(program_path, machine, options(machine),
+    opts = options(machine)
+    cref = controller_reference(program_path, machine, opts,
                                 expected_s=float(planned.t_s[-1]) + 2.0,
                                 progress=lambda d, t: bar(int(d * 1e3), int(t * 1e3)))
-    opts = options(machine)
     comp = compensate_segments(cref, machine, jobs=jobs, executor=executor,
                                progress=Progress("NMPFP", quiet))
     info = {"source": "linuxcnc", "linuxcnc_version": cref.version, "cached": cref.cached,
