@@ -31,7 +31,7 @@ from postproc.config import Machine, Plant, PlantAxis
 from postproc.config.plant import LuGreParams
 from postproc.evaluate.metrics import AXES
 from postproc.evaluate.report import Spread, SpreadScenario
-from postproc.plant.simulator import max_error_um
+from postproc.plant.simulator import axis_disturbance_V, axis_max_error_um, check_run
 
 #: (J scale, B scale, friction scale) of the corner scenarios (sign product +1).
 CORNERS = ((1.1, 1.1, 1.1), (1.1, 0.9, 0.9), (0.9, 1.1, 0.9), (0.9, 0.9, 1.1))
@@ -85,15 +85,36 @@ def _max_um(error_um: np.ndarray) -> dict[str, float]:
     return {a: float(np.max(np.abs(error_um[:, j]))) for j, a in enumerate(AXES)}
 
 
-def _scenario_max_um(reference, machine: Machine, plant: Plant,
-                     u_c_V: np.ndarray | None) -> dict[str, float]:
-    """One simulation of the spread, reduced in the worker to its max |R − P| per axis
-    (axis by axis: the run's full tables are never built)."""
-    return dict(zip(AXES, (float(v) for v in max_error_um(reference, machine, plant, u_c_V))))
+def _runs(reference, machine: Machine, u_c_V: np.ndarray | None) -> list[tuple]:
+    """The spread's runs with (or without) u_c: one per plant of :func:`spread_plants` and
+    axis, each carrying that axis' (N,) columns only: a task sent to a worker is pickled
+    whole, and the feeder thread of a process pool holds its last one."""
+    plants = spread_plants(machine)
+    for plant in plants:            # the same refusals as simulate's, before any task
+        check_run(reference.sample_period_s, machine, plant)
+    if u_c_V is not None and np.shape(u_c_V) != (len(reference), 3):
+        raise ValueError(f"u_c_V has shape {np.shape(u_c_V)}, expected ({len(reference)}, 3)")
+    return [(machine, plant, j, reference.position_mm[:, j],
+             None if u_c_V is None else u_c_V[:, j], axis_disturbance_V(plant, j, reference.t_s))
+            for plant in plants for j in range(len(AXES))]
+
+
+def _gather(values: list) -> list[dict[str, float]]:
+    """Per plant, its axes' max |R − P| (µm) from the runs of :func:`_runs`, in order."""
+    vals = [v.result() if isinstance(v, cf.Future) else v for v in values]
+    k = len(AXES)
+    return [dict(zip(AXES, vals[i:i + k])) for i in range(0, len(vals), k)]
+
+
+def _start(runs: list[tuple], executor: cf.Executor | None) -> list:
+    if executor is None:
+        return [axis_max_error_um(*r) for r in runs]
+    return [executor.submit(axis_max_error_um, *r) for r in runs]
 
 
 def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = None) -> list:
-    """Start the spread's runs without compensation, one per plant of :func:`spread_plants`.
+    """Start the spread's runs without compensation, one per plant of :func:`spread_plants`
+    and axis.
 
     They need no u_c, so the main job submits them before NMPFP: they keep busy the workers
     that NMPFP's last chunks leave idle. Pass the result to :func:`machine_spread`.
@@ -101,12 +122,9 @@ def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = 
     Returns
     -------
     list
-        Per plant, a future of (or, without ``executor``, the) max |R − P| per axis, µm.
+        Per plant and axis, a future of (or, without ``executor``, the) max |R − P|, µm.
     """
-    runs = [(reference, machine, plant, None) for plant in spread_plants(machine)]
-    if executor is None:
-        return [_scenario_max_um(*r) for r in runs]
-    return [executor.submit(_scenario_max_um, *r) for r in runs]
+    return _start(_runs(reference, machine, None), executor)
 
 
 def machine_spread(comp: Compensation, machine: Machine,
@@ -120,8 +138,8 @@ def machine_spread(comp: Compensation, machine: Machine,
         predicted error with u_c, (N, 3) µm.
     machine : Machine
     executor : concurrent.futures.Executor, optional
-        Runs the simulations, e.g. the main job's; None: in this process, in order. The
-        result does not depend on it.
+        Runs the simulations (one task per plant and axis), e.g. the main job's; None: in
+        this process, in order. The result does not depend on it.
     baseline : list, optional
         :func:`spread_baseline` of ``comp.reference``, started earlier; computed here if None.
 
@@ -134,12 +152,8 @@ def machine_spread(comp: Compensation, machine: Machine,
     plants = spread_plants(machine)
     if baseline is None:
         baseline = spread_baseline(comp.reference, machine, executor)
-    runs = [(comp.reference, machine, plant, comp.u_c_V) for plant in plants]
-    if executor is None:
-        with_uc = [_scenario_max_um(*r) for r in runs]
-    else:
-        with_uc = [f.result() for f in [executor.submit(_scenario_max_um, *r) for r in runs]]
-    none = [b.result() if isinstance(b, cf.Future) else b for b in baseline]
+    with_uc = _gather(_start(_runs(comp.reference, machine, comp.u_c_V), executor))
+    none = _gather(baseline)
     scenarios = tuple(SpreadScenario(plant.name, n, u)
                       for plant, n, u in zip(plants, none, with_uc))
     return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=scenarios)

@@ -154,17 +154,51 @@ def max_error_um(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
                  u_c_V: np.ndarray | None = None) -> np.ndarray:
     """max |R − P| per axis of the run :func:`simulate` makes, (3,) µm.
 
-    The same run, axis after axis, each reduced as soon as it is done: only one axis'
-    (N,) outputs exist at a time, where :func:`simulate` keeps eight (N, 3) tables (a
-    one-hour program at 1 kHz: 0.1 GB instead of 0.7 GB).
+    The same run, axis after axis (:func:`axis_max_error_um`), each reduced as soon as it
+    is done: only one axis' (N,) outputs exist at a time, where :func:`simulate` keeps
+    eight (N, 3) tables (a one-hour program at 1 kHz: 0.1 GB instead of 0.7 GB).
     """
-    out = np.empty(3)
-    for j, res in axis_runs(reference, machine, plant, u_c_V):
-        e = reference.position_mm[:, j] - res[0]
-        del res
-        # max |e|·1e3 is max |e·1e3| bit for bit (rounding is monotonic), one temporary fewer
-        out[j] = np.max(np.abs(e, out=e)) * 1e3
-    return out
+    n = len(reference)
+    check_run(reference.sample_period_s, machine, plant)
+    if u_c_V is not None and np.shape(u_c_V) != (n, 3):
+        raise ValueError(f"u_c_V has shape {np.shape(u_c_V)}, expected ({n}, 3)")
+    uc = None if u_c_V is None else np.asarray(u_c_V, dtype=float)
+    return np.array([axis_max_error_um(machine, plant, j, reference.position_mm[:, j],
+                                       None if uc is None else uc[:, j],
+                                       axis_disturbance_V(plant, j, reference.t_s))
+                     for j in range(len(machine.axes))])
+
+
+def axis_max_error_um(machine: Machine, plant: Plant, j: int, R_mm: np.ndarray,
+                      u_c_V: np.ndarray | None = None,
+                      disturbance_V: np.ndarray | None = None) -> float:
+    """max |R − P| of one axis' run of the virtual CNC, µm (that axis of :func:`max_error_um`).
+
+    It takes the axis' columns only, so that a task sent to another process carries
+    (N,) arrays, not the whole reference and u_c.
+
+    Parameters
+    ----------
+    machine : Machine
+    plant : Plant
+    j : int
+        The axis (0, 1, 2 for X, Y, Z).
+    R_mm : (N,) ndarray
+        The axis' reference R(k), mm, at the machine's period.
+    u_c_V : (N,) ndarray, optional
+        Its feedforward compensation, V; none by default.
+    disturbance_V : (N,) ndarray, optional
+        Its load disturbance at the sample times (:func:`axis_disturbance_V`); None: none.
+
+    Returns
+    -------
+    float
+    """
+    res = _run_axis(machine, plant, j, R_mm, u_c_V, disturbance_V, None)
+    e = R_mm - res[0]
+    del res
+    # max |e|·1e3 is max |e·1e3| bit for bit (rounding is monotonic), one temporary fewer
+    return float(np.max(np.abs(e, out=e)) * 1e3)
 
 
 #: The per-axis outputs of :func:`axis_runs`, in order (fields of :class:`PlantResponse`).
@@ -183,35 +217,59 @@ def axis_runs(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
         The axis index and its outputs in the order of :data:`RESPONSE_FIELDS`.
     """
     n = len(reference)
-    Ts = machine.sample_period_s
-    if abs(reference.sample_period_s - Ts) > 1e-12:
-        raise ValueError(f"reference period {reference.sample_period_s} s differs from the "
-                         f"machine's {Ts} s")
+    check_run(reference.sample_period_s, machine, plant)
     if u_c_V is not None and np.shape(u_c_V) != (n, 3):
         raise ValueError(f"u_c_V has shape {np.shape(u_c_V)}, expected ({n}, 3)")
+    for j in range(len(machine.axes)):
+        # not bound to a name here: this axis' outputs are gone before the next axis runs
+        yield j, _run_axis(machine, plant, j, reference.position_mm[:, j],
+                           None if u_c_V is None else np.asarray(u_c_V, dtype=float)[:, j],
+                           axis_disturbance_V(plant, j, reference.t_s),
+                           None if online is None else online[j])
+
+
+def check_run(sample_period_s: float, machine: Machine, plant: Plant) -> None:
+    """Refuse a run the virtual CNC cannot make: a reference at another period than the
+    machine's (ValueError), or a plant output delay it cannot resolve (MachineFileError)."""
+    Ts = machine.sample_period_s
+    if abs(sample_period_s - Ts) > 1e-12:
+        raise ValueError(f"reference period {sample_period_s} s differs from the "
+                         f"machine's {Ts} s")
     h = Ts / plant.substeps
-    n_delay = int(round(plant.output_delay_s / h))
     if plant.output_delay_s > Ts * (1 + 1e-9):
         raise MachineFileError(f"must be at most the machine's period {Ts:g} s", plant.source,
                                "plant.output_delay_s", plant.output_delay_s)
-    if plant.output_delay_s > 0 and n_delay == 0:
+    if plant.output_delay_s > 0 and int(round(plant.output_delay_s / h)) == 0:
         raise MachineFileError(f"is below half a sub-step ({h:g} s): raise plant.substeps",
                                plant.source, "plant.output_delay_s", plant.output_delay_s)
-    for j, axis in enumerate(machine.axes):
-        pa = plant.axes[j]
-        ctrl, mech, fric = axis_tuples(axis, pa, Ts, plant.substeps)
-        lsb = 2.0 * pa.dac_limit_V / 2.0 ** pa.dac_bits if pa.dac_bits > 0 else 0.0
-        meas = (pa.encoder_resolution_mm, pa.position_feedback == "table",
-                plant.velocity_feedback == "encoder", pa.dac_limit_V, lsb, n_delay)
-        R = np.ascontiguousarray(reference.position_mm[:, j])
-        r0 = float(R[0])
-        z0 = ((0.0,) * len(pa.maxwell_slip.stiffness_V_per_rad)
-              if pa.maxwell_slip is not None else 0.0)
-        comp = None if online is None else online[j]
-        uc = (np.zeros(n) if u_c_V is None
-              else np.ascontiguousarray(np.asarray(u_c_V, dtype=float)[:, j]))
-        # an online compensator is Python, stepped in the Python loop; else the compiled one
-        run = kernels.run_axis if comp is not None else kernels.run_axis_compiled
-        # not bound to a name here: this axis' outputs are gone before the next axis runs
-        yield j, run(ctrl, mech, fric, meas, R, uc, disturbance_V(pa, reference.t_s),
-                     noise_mm(plant, j, n), comp, (r0, 0.0, z0, r0))
+
+
+def axis_disturbance_V(plant: Plant, j: int, t_s: np.ndarray) -> np.ndarray | None:
+    """:func:`disturbance_V` of axis ``j``, or None where it has none (the kernel's zeros)."""
+    pa = plant.axes[j]
+    return disturbance_V(pa, t_s) if pa.disturbance.active else None
+
+
+def _run_axis(machine: Machine, plant: Plant, j: int, R_mm: np.ndarray,
+              u_c_V: np.ndarray | None, d_V: np.ndarray | None,
+              comp: OnlineCompensator | None) -> tuple:
+    """One axis' run (the kernel's outputs, :data:`RESPONSE_FIELDS`) from its (N,) columns;
+    the run is checked by the caller (:func:`check_run`)."""
+    n = R_mm.shape[0]
+    Ts = machine.sample_period_s
+    h = Ts / plant.substeps
+    n_delay = int(round(plant.output_delay_s / h))
+    axis, pa = machine.axes[j], plant.axes[j]
+    ctrl, mech, fric = axis_tuples(axis, pa, Ts, plant.substeps)
+    lsb = 2.0 * pa.dac_limit_V / 2.0 ** pa.dac_bits if pa.dac_bits > 0 else 0.0
+    meas = (pa.encoder_resolution_mm, pa.position_feedback == "table",
+            plant.velocity_feedback == "encoder", pa.dac_limit_V, lsb, n_delay)
+    R = np.ascontiguousarray(R_mm, dtype=float)
+    r0 = float(R[0])
+    z0 = ((0.0,) * len(pa.maxwell_slip.stiffness_V_per_rad)
+          if pa.maxwell_slip is not None else 0.0)
+    uc = np.zeros(n) if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)
+    d = np.zeros(n) if d_V is None else np.ascontiguousarray(d_V, dtype=float)
+    # an online compensator is Python, stepped in the Python loop; else the compiled one
+    run = kernels.run_axis if comp is not None else kernels.run_axis_compiled
+    return run(ctrl, mech, fric, meas, R, uc, d, noise_mm(plant, j, n), comp, (r0, 0.0, z0, r0))
