@@ -34,27 +34,77 @@ def contour_error_mm(path_mm: np.ndarray, points_mm: np.ndarray, k_nearest: int 
     (M,) ndarray
         Distance in mm.
     """
-    # imported here, not with the module: scipy.spatial takes about as long to import as the
-    # rest of the report, and the main job imports it while its workers solve (report.preload)
-    from scipy.spatial import cKDTree
-
-    path = np.asarray(path_mm, dtype=float)
     pts = np.asarray(points_mm, dtype=float)
-    keep = np.zeros(len(path), dtype=bool)
-    keep[0] = True
-    for j in range(path.shape[1]):             # drop repeated points (holds); per column, so
-        keep[1:] |= path[1:, j] != path[:-1, j]   # no (N, 3) temporary: N is 3.6 M an hour
-    v = path[keep]
-    if len(v) == 1:
-        return np.linalg.norm(pts - v[0], axis=1)
-    k = min(k_nearest, len(v))
-    tree = cKDTree(v)
-    best = np.empty(len(pts))
-    # in chunks: the projection's temporaries are ~1.5 KB a point (an hour at 1 kHz would
-    # take gigabytes at once); each point's distance is its own, so chunking changes nothing
-    for lo in range(0, len(pts), CHUNK_POINTS):
-        p = pts[lo:lo + CHUNK_POINTS]
-        _, idx = tree.query(p, k=k)
+    return _Polyline(path_mm, k_nearest).distances(len(pts), lambda lo, hi: pts[lo:hi])
+
+
+def contour_errors_of_tracking_mm(path_mm: np.ndarray, errors_um, k_nearest: int = 8
+                                  ) -> list[np.ndarray]:
+    """:func:`contour_error_mm` of the actual positions R − e·1e-3 of each tracking error e.
+
+    The same distances, bit for bit, but the (N, 3) tables of actual positions are never
+    built (each chunk of points is made when it is projected), and the path's k-d tree is
+    built once for all the errors.
+
+    Parameters
+    ----------
+    path_mm : (N, 3) array
+        The reference R, mm (the polyline and the positions the errors are taken from).
+    errors_um : sequence of (N, 3) arrays
+        Tracking errors R − P, µm.
+    k_nearest : int
+
+    Returns
+    -------
+    list of (N,) ndarray
+        Per error, the distance of P to the path, mm.
+    """
+    R = np.asarray(path_mm, dtype=float)
+    line = _Polyline(R, k_nearest)
+    out = []
+    for e in errors_um:
+        e = np.asarray(e, dtype=float)
+        if e.shape != R.shape:
+            raise ValueError(f"error table has shape {e.shape}, expected {R.shape}")
+        # R − e·1e-3 bit for bit (the sign flip and the sum are exact reorderings)
+        out.append(line.distances(len(e), lambda lo, hi, e=e: e[lo:hi] * -1e-3 + R[lo:hi]))
+    return out
+
+
+class _Polyline:
+    """The path of :func:`contour_error_mm`: its vertices without holds, and their k-d tree."""
+
+    def __init__(self, path_mm: np.ndarray, k_nearest: int) -> None:
+        # imported here, not with the module: scipy.spatial takes about as long to import as
+        # the rest of the report, and the main job imports it while its workers solve
+        # (report.preload)
+        from scipy.spatial import cKDTree
+
+        path = np.asarray(path_mm, dtype=float)
+        keep = np.zeros(len(path), dtype=bool)
+        keep[0] = True
+        for j in range(path.shape[1]):             # drop repeated points (holds); per column,
+            keep[1:] |= path[1:, j] != path[:-1, j]   # no (N, 3) temporary: N is 3.6 M an hour
+        self.v = path[keep]
+        self.k = min(k_nearest, len(self.v))
+        # the vertices are ours (a fresh copy): the tree need not copy them again
+        self.tree = cKDTree(self.v, copy_data=False) if len(self.v) > 1 else None
+
+    def distances(self, m: int, points) -> np.ndarray:
+        """(m,) distances of the points ``points(lo, hi)`` gives, (hi − lo, 3) mm at a time."""
+        best = np.empty(m)
+        # in chunks: the projection's temporaries are ~1.5 KB a point (an hour at 1 kHz would
+        # take gigabytes at once); each point's distance is its own, so chunking changes nothing
+        for lo in range(0, m, CHUNK_POINTS):
+            p = points(lo, min(lo + CHUNK_POINTS, m))
+            best[lo:lo + len(p)] = self._project(p)
+        return best
+
+    def _project(self, p: np.ndarray) -> np.ndarray:
+        v, k = self.v, self.k
+        if self.tree is None:
+            return np.linalg.norm(p - v[0], axis=1)
+        _, idx = self.tree.query(p, k=k)
         idx = idx.reshape(len(p), k)
         out = np.full(len(p), np.inf)
         for seg_start in (idx - 1, idx):          # the segments before and after each vertex
@@ -67,8 +117,7 @@ def contour_error_mm(path_mm: np.ndarray, points_mm: np.ndarray, k_nearest: int 
                         0.0, 1.0)
             d = np.linalg.norm(ap - t[..., None] * ab, axis=2)
             out = np.minimum(out, d.min(axis=1))
-        best[lo:lo + len(p)] = out
-    return best
+        return out
 
 
 def axis_metrics(error_um: np.ndarray) -> dict[str, dict[str, float]]:
@@ -81,5 +130,10 @@ def axis_metrics(error_um: np.ndarray) -> dict[str, dict[str, float]]:
 
 def contour_metrics(reference_mm: np.ndarray, actual_mm: np.ndarray) -> dict[str, float]:
     """Max and rms contour error in µm of the actual positions against the reference path."""
-    c_um = contour_error_mm(reference_mm, actual_mm) * 1e3
+    return contour_summary(contour_error_mm(reference_mm, actual_mm))
+
+
+def contour_summary(contour_mm: np.ndarray) -> dict[str, float]:
+    """Max and rms in µm (keys ``max_um``, ``rms_um``) of a (N,) contour error in mm."""
+    c_um = contour_mm * 1e3
     return {"max_um": float(np.max(c_um)), "rms_um": float(np.sqrt(np.mean(c_um ** 2)))}

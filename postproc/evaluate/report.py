@@ -39,7 +39,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from postproc.evaluate.metrics import AXES, axis_metrics, contour_metrics
+from postproc.evaluate.metrics import (AXES, axis_metrics, contour_errors_of_tracking_mm,
+                                       contour_metrics, contour_summary)
 
 
 @dataclass(frozen=True)
@@ -89,11 +90,18 @@ class MethodErrors:
         kind, stats
             See the class attributes.
         """
+        return cls.of_tracking(error_um, contour_metrics(reference_mm, actual_mm), kind, stats)
+
+    @classmethod
+    def of_tracking(cls, error_um: np.ndarray, contour: Mapping[str, float],
+                    kind: str | None = None,
+                    stats: Mapping[str, Any] | None = None) -> "MethodErrors":
+        """The errors of a run from its tracking error (N, 3) µm and its contour error's
+        :func:`~postproc.evaluate.metrics.contour_summary`."""
         ax = axis_metrics(error_um)
-        con = contour_metrics(reference_mm, actual_mm)
         return cls({a: AxisErrors(ax[a]["max_tracking_error_um"],
                                   ax[a]["rms_tracking_error_um"]) for a in AXES},
-                   con["max_um"], con["rms_um"], kind, stats)
+                   contour["max_um"], contour["rms_um"], kind, stats)
 
     def to_dict(self) -> dict[str, Any]:
         """The schema's ``methods.<name>`` block."""
@@ -252,12 +260,12 @@ def job_report(comp, machine, program_path: Path, spread: Spread | None = None) 
     :func:`postproc.evaluate.spread.machine_spread`) the max errors on plausible machines.
     """
     ref = comp.reference
-    methods = {}
-    for name, err in (("none", comp.error_none_um), ("nmpfp", comp.error_comp_um)):
-        actual = err * -1e-3            # R − e·1e-3 bit for bit, one (N, 3) temporary fewer
-        actual += ref.position_mm
-        methods[name] = MethodErrors.measure(ref.position_mm, actual, err)
-        del actual
+    errors = {"none": comp.error_none_um, "nmpfp": comp.error_comp_um}
+    # the actual positions R − e·1e-3 are projected chunk by chunk, never built as (N, 3)
+    contours = contour_errors_of_tracking_mm(ref.position_mm, errors.values())
+    methods = {name: MethodErrors.of_tracking(err, contour_summary(c))
+               for (name, err), c in zip(errors.items(), contours)}
+    del contours
     du = np.diff(comp.u_c_V, axis=0)
     return Report(
         input=Path(program_path).name, machine=machine.name, plant="nominal",

@@ -56,3 +56,22 @@ def test_contour_error_in_chunks_equals_the_whole(monkeypatch):
     whole = metrics.contour_error_mm(path, pts)
     monkeypatch.setattr(metrics, "CHUNK_POINTS", 333)
     np.testing.assert_array_equal(metrics.contour_error_mm(path, pts), whole)
+
+
+def test_contour_of_tracking_errors_is_that_of_the_actual_positions_bit_for_bit(monkeypatch):
+    """The main job's report projects R − e·1e-3 chunk by chunk, one tree for every error."""
+    from postproc.evaluate import metrics
+
+    rng = np.random.default_rng(5)
+    path = np.repeat(np.cumsum(rng.normal(size=(1500, 3)) * 0.01, axis=0), 2, axis=0)
+    errors = [rng.normal(size=path.shape) * 3.0, rng.normal(size=path.shape)]
+    monkeypatch.setattr(metrics, "CHUNK_POINTS", 700)
+    got = metrics.contour_errors_of_tracking_mm(path, errors)
+    assert len(got) == 2
+    for e, c in zip(errors, got):
+        np.testing.assert_array_equal(c, contour_error_mm(path, path - e * 1e-3))
+    # a path of one point: the distance to it
+    one = np.zeros((4, 3))
+    e = np.ones((4, 3)) * 1e3
+    np.testing.assert_array_equal(metrics.contour_errors_of_tracking_mm(one, [e])[0],
+                                  np.full(4, np.sqrt(3.0)))
