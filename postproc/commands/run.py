@@ -22,6 +22,31 @@ from pathlib import Path
 from postproc.errors import InputError
 
 
+#: glibc's ``mallopt`` parameter number of the mmap threshold (``M_MMAP_THRESHOLD``, malloc.h).
+_M_MMAP_THRESHOLD = -3
+#: Blocks from this size up get a mapping of their own, given back to the system when freed:
+#: every (N,) array of a long program (8 MB a column at 1 M samples), not the windows' arrays.
+MMAP_THRESHOLD_BYTES = 1 << 20
+
+
+def give_freed_arrays_back() -> bool:
+    """Fix glibc's mmap threshold at :data:`MMAP_THRESHOLD_BYTES` for this process (and the
+    workers it forks later); False where there is no glibc ``mallopt``.
+
+    glibc raises the threshold each time a mapped block is freed, up to 32 MB, so after the
+    first freed (N,) array the next ones come from the heap, whose freed holes the process
+    keeps: the main job's resident memory grew much faster than what it held
+    (``benchmarks/memory.py``). A fixed threshold stops that; it changes no result.
+    """
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):          # not glibc (macOS, Windows, musl without it)
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
+
+
 def add_job_arguments(p: argparse.ArgumentParser) -> None:
     """The options the main job and ``postproc batch`` share."""
     p.add_argument("--machine", type=Path, required=True, help="machine file (YAML)")
@@ -81,6 +106,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     from postproc.progress import Progress, warn
 
     t0 = time.perf_counter()
+    give_freed_arrays_back()            # before the executor's workers are forked
     machine = load_machine(machine_path)
     writers = (tuple(w.strip() for w in writers_text.split(",") if w.strip())
                if writers_text is not None else machine.controller.writers)
@@ -160,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
     from postproc.parallel import open_executor
 
     jobs, scheduler = job_options(args)
+    give_freed_arrays_back()            # in the workers too: they are forked from here
     with open_executor(jobs, scheduler) as executor:
         text = run_job(args.program, args.machine, args.writers, args.output_dir,
                        executor=executor, jobs=jobs, quiet=args.quiet, no_plot=args.no_plot)

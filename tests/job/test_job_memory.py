@@ -5,6 +5,10 @@ only a max per axis is wanted) and the report's figure (matplotlib's copies of e
 sample). These tests measure numpy's allocations with tracemalloc, which sees them.
 """
 
+import os
+import platform
+import subprocess
+import sys
 import tracemalloc
 
 import numpy as np
@@ -90,3 +94,37 @@ def test_the_report_figure_does_not_copy_every_sample(mill, tmp_path):
     assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
     # nine curves of 400k points drawn in full: matplotlib holds >= 16 bytes a point each
     assert peak < 9 * 16 * n / 4
+
+
+_MAPPED = """
+import ctypes, sys
+import numpy as np
+from postproc.commands.run import give_freed_arrays_back
+
+class Mallinfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
+                                               "usmblks", "fsmblks", "uordblks", "fordblks",
+                                               "keepcost")]
+mallinfo2 = ctypes.CDLL(None).mallinfo2
+mallinfo2.restype = Mallinfo2
+if sys.argv[1] == "fixed":
+    assert give_freed_arrays_back()
+big = np.ones(1 << 20)
+del big                          # an 8 MB mapped block freed: glibc raises its threshold to it
+before = mallinfo2().hblkhd
+a = np.ones(3 << 17)             # a 3 MB array: its own mapping, or a piece of the heap
+print((mallinfo2().hblkhd - before) >> 20)
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's mallopt only")
+def test_freed_arrays_go_back_to_the_system(root):
+    """The main job fixes glibc's mmap threshold: an (N,) array gets a mapping of its own
+    (given back when freed) even after a larger one was freed, which would have raised it."""
+    def mapped_mb(mode: str) -> int:
+        proc = subprocess.run([sys.executable, "-c", _MAPPED, mode], capture_output=True,
+                              text=True, env={**os.environ, "PYTHONPATH": str(root)},
+                              check=True)
+        return int(proc.stdout)
+    assert mapped_mb("dynamic") == 0
+    assert mapped_mb("fixed") == 3
