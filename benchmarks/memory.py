@@ -7,7 +7,8 @@ main job as ``postproc PROGRAM --machine machines/mill.yaml --jobs N`` runs it (
 executor of :func:`postproc.parallel.open_executor` and
 :func:`postproc.commands.run.run_job`: front end + planner, NMPFP on all three axes, the
 spread's 12 plant simulations, the report with its figure, the machine file's writers) in a
-fresh subprocess. Per run it gives
+fresh subprocess, after one unmeasured run of a single cell (it fills numba's cache, whose
+compiler would otherwise inflate the first run). Per run it gives
 
 * ``main``: the peak RSS of the main process (``getrusage(RUSAGE_SELF)``);
 * ``worker``: the peak RSS of the largest pool worker (``RUSAGE_CHILDREN`` once the pool is
@@ -157,6 +158,11 @@ def main() -> int:
           f"fresh process per run; MB (bytes per sample)")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        # one cell first, not measured: a run that compiles numba's kernels into its cache
+        # holds the compiler too, and only the first run would
+        warm = tmp / "warm_up.nc"
+        write_long_program(warm, 0.0)
+        measure(warm, tmp, 1)
         progs = []
         for minutes in lengths:
             progs.append(tmp / f"long_{minutes:g}min.nc")
