@@ -32,6 +32,8 @@ from postproc.writers._options import Option, read_options
 NAME = "csv"
 OPTIONS: dict[str, Option] = {}
 HEADER = "t_s,line,x_ref_mm,y_ref_mm,z_ref_mm,uc_x_V,uc_y_V,uc_z_V"
+#: Rows formatted at a time.
+BLOCK_ROWS = 50_000
 
 
 def describe() -> str:
@@ -65,13 +67,18 @@ def write(comp: Compensation, machine: Machine, out_dir: Path, stem: str,
     read_options(NAME, options, OPTIONS, machine.source)
     n = check_compensation(comp)
     ref = comp.reference
-    table = np.empty((n, 8))
-    table[:, 0] = ref.t_s
-    table[:, 1] = ref.line
-    table[:, 2:5] = ref.position_mm
-    table[:, 5:8] = comp.u_c_V
     path = Path(out_dir) / f"{stem}.uc.csv"
     fmt = ["%.6f", "%d"] + ["%.9f"] * 6
     with open(path, "w", encoding="ascii", newline="\n") as f:
-        np.savetxt(f, table, fmt=fmt, delimiter=",", header=HEADER, comments="")
+        f.write(HEADER + "\n")
+        # block by block: the whole (N, 8) table would be 64 bytes a sample, and savetxt
+        # formats row by row anyway, so the text is the same
+        for lo in range(0, n, BLOCK_ROWS):
+            hi = min(lo + BLOCK_ROWS, n)
+            table = np.empty((hi - lo, 8))
+            table[:, 0] = ref.t_s[lo:hi]
+            table[:, 1] = ref.line[lo:hi]
+            table[:, 2:5] = ref.position_mm[lo:hi]
+            table[:, 5:8] = comp.u_c_V[lo:hi]
+            np.savetxt(f, table, fmt=fmt, delimiter=",")
     return [path]

@@ -128,6 +128,21 @@ def test_csv_round_trip(tmp_path, comp):
     np.testing.assert_allclose(d[:, 5:8], comp.u_c_V, atol=5e-10)
 
 
+def test_csv_written_block_by_block_is_the_whole_table_s_text(tmp_path, comp, monkeypatch):
+    """The table is formatted a block of rows at a time (memory); the text is savetxt's of
+    the whole (N, 8) table, byte for byte."""
+    ref = comp.reference
+    table = np.column_stack([ref.t_s, ref.line, ref.position_mm, comp.u_c_V])
+    whole = tmp_path / "whole.csv"
+    with open(whole, "w", encoding="ascii", newline="\n") as f:
+        np.savetxt(f, table, fmt=["%.6f", "%d"] + ["%.9f"] * 6, delimiter=",",
+                   header=csv.HEADER, comments="")
+    monkeypatch.setattr(csv, "BLOCK_ROWS", 333)
+    assert len(ref) > 3 * 333
+    (out,) = csv.write(comp, MACHINE, tmp_path, "blocks", None, {})
+    assert out.read_bytes() == whole.read_bytes()
+
+
 def test_writers_refuse_malformed_compensation(tmp_path, comp):
     bad = Compensation(comp.reference, comp.u_c_V[:, :2], comp.error_none_um, comp.error_comp_um)
     with pytest.raises(ValueError, match="u_c_V has shape"):
