@@ -38,37 +38,36 @@ def contour_error_mm(path_mm: np.ndarray, points_mm: np.ndarray, k_nearest: int 
     return _Polyline(path_mm, k_nearest).distances(len(pts), lambda lo, hi: pts[lo:hi])
 
 
-def contour_errors_of_tracking_mm(path_mm: np.ndarray, errors_um, k_nearest: int = 8
-                                  ) -> list[np.ndarray]:
-    """:func:`contour_error_mm` of the actual positions R − e·1e-3 of each tracking error e.
+def contour_errors_of_tracking_um(path_mm: np.ndarray, errors_um, k_nearest: int = 8):
+    """:func:`contour_error_mm` (in µm) of the actual positions R − e·1e-3 of each tracking
+    error e, one after the other.
 
-    The same distances, bit for bit, but the (N, 3) tables of actual positions are never
-    built (each chunk of points is made when it is projected), and the path's k-d tree is
-    built once for all the errors.
+    The same distances, bit for bit (× 1e3), but the (N, 3) tables of actual positions are
+    never built (each chunk of points is made when it is projected), the path's k-d tree is
+    built once for all the errors, and each distance is made only when the previous one has
+    been used.
 
     Parameters
     ----------
     path_mm : (N, 3) array
         The reference R, mm (the polyline and the positions the errors are taken from).
-    errors_um : sequence of (N, 3) arrays
+    errors_um : iterable of (N, 3) arrays
         Tracking errors R − P, µm.
     k_nearest : int
 
-    Returns
-    -------
-    list of (N,) ndarray
-        Per error, the distance of P to the path, mm.
+    Yields
+    ------
+    (N,) ndarray
+        Per error, the distance of P to the path, µm.
     """
     R = np.asarray(path_mm, dtype=float)
     line = _Polyline(R, k_nearest)
-    out = []
     for e in errors_um:
         e = np.asarray(e, dtype=float)
         if e.shape != R.shape:
             raise ValueError(f"error table has shape {e.shape}, expected {R.shape}")
         # R − e·1e-3 bit for bit (the sign flip and the sum are exact reorderings)
-        out.append(line.distances(len(e), lambda lo, hi, e=e: e[lo:hi] * -1e-3 + R[lo:hi]))
-    return out
+        yield line.distances(len(e), lambda lo, hi, e=e: e[lo:hi] * -1e-3 + R[lo:hi], 1e3)
 
 
 class _Polyline:
@@ -90,14 +89,16 @@ class _Polyline:
         # the vertices are ours (a fresh copy): the tree need not copy them again
         self.tree = cKDTree(self.v, copy_data=False) if len(self.v) > 1 else None
 
-    def distances(self, m: int, points) -> np.ndarray:
-        """(m,) distances of the points ``points(lo, hi)`` gives, (hi − lo, 3) mm at a time."""
+    def distances(self, m: int, points, scale: float | None = None) -> np.ndarray:
+        """(m,) distances of the points ``points(lo, hi)`` gives, (hi − lo, 3) mm at a time,
+        mm (× ``scale`` if given: elementwise, so the same as scaling the whole result)."""
         best = np.empty(m)
         # in chunks: the projection's temporaries are ~1.5 KB a point (an hour at 1 kHz would
         # take gigabytes at once); each point's distance is its own, so chunking changes nothing
         for lo in range(0, m, CHUNK_POINTS):
             p = points(lo, min(lo + CHUNK_POINTS, m))
-            best[lo:lo + len(p)] = self._project(p)
+            d = self._project(p)
+            best[lo:lo + len(p)] = d if scale is None else d * scale
         return best
 
     def _project(self, p: np.ndarray) -> np.ndarray:
@@ -130,10 +131,14 @@ def axis_metrics(error_um: np.ndarray) -> dict[str, dict[str, float]]:
 
 def contour_metrics(reference_mm: np.ndarray, actual_mm: np.ndarray) -> dict[str, float]:
     """Max and rms contour error in µm of the actual positions against the reference path."""
-    return contour_summary(contour_error_mm(reference_mm, actual_mm))
+    return contour_summary(contour_error_mm(reference_mm, actual_mm) * 1e3)
 
 
-def contour_summary(contour_mm: np.ndarray) -> dict[str, float]:
-    """Max and rms in µm (keys ``max_um``, ``rms_um``) of a (N,) contour error in mm."""
-    c_um = contour_mm * 1e3
-    return {"max_um": float(np.max(c_um)), "rms_um": float(np.sqrt(np.mean(c_um ** 2)))}
+def contour_summary(contour_um: np.ndarray) -> dict[str, float]:
+    """Max and rms in µm (keys ``max_um``, ``rms_um``) of a (N,) contour error in µm.
+
+    ``contour_um`` is overwritten (by its squares): the callers' own temporary.
+    """
+    top = float(np.max(contour_um))
+    contour_um **= 2                    # c ** 2 in place, bit for bit
+    return {"max_um": top, "rms_um": float(np.sqrt(np.mean(contour_um)))}

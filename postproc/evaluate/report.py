@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from postproc.evaluate.metrics import (AXES, axis_metrics, contour_errors_of_tracking_mm,
+from postproc.evaluate.metrics import (AXES, axis_metrics, contour_errors_of_tracking_um,
                                        contour_metrics, contour_summary)
 
 
@@ -262,10 +262,11 @@ def job_report(comp, machine, program_path: Path, spread: Spread | None = None) 
     ref = comp.reference
     errors = {"none": comp.error_none_um, "nmpfp": comp.error_comp_um}
     # the actual positions R − e·1e-3 are projected chunk by chunk, never built as (N, 3)
-    contours = contour_errors_of_tracking_mm(ref.position_mm, errors.values())
-    methods = {name: MethodErrors.of_tracking(err, contour_summary(c))
-               for (name, err), c in zip(errors.items(), contours)}
-    del contours
+    methods = {}
+    for (name, err), c_um in zip(errors.items(),
+                                 contour_errors_of_tracking_um(ref.position_mm, errors.values())):
+        methods[name] = MethodErrors.of_tracking(err, contour_summary(c_um))
+        del c_um                        # before the next one is made
     du = np.diff(comp.u_c_V, axis=0)
     return Report(
         input=Path(program_path).name, machine=machine.name, plant="nominal",

@@ -154,6 +154,10 @@ def machine_spread(comp: Compensation, machine: Machine,
         baseline = spread_baseline(comp.reference, machine, executor)
     with_uc = _gather(_start(_runs(comp.reference, machine, comp.u_c_V), executor))
     none = _gather(baseline)
+    if isinstance(executor, cf.ProcessPoolExecutor):
+        # its feeder thread keeps the last task it pickled (a run's two columns) until it
+        # pickles another: a task of nothing lets them go before the report is made
+        executor.submit(int).result()
     scenarios = tuple(SpreadScenario(plant.name, n, u)
                       for plant, n, u in zip(plants, none, with_uc))
     return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=scenarios)

@@ -66,12 +66,16 @@ def test_contour_of_tracking_errors_is_that_of_the_actual_positions_bit_for_bit(
     path = np.repeat(np.cumsum(rng.normal(size=(1500, 3)) * 0.01, axis=0), 2, axis=0)
     errors = [rng.normal(size=path.shape) * 3.0, rng.normal(size=path.shape)]
     monkeypatch.setattr(metrics, "CHUNK_POINTS", 700)
-    got = metrics.contour_errors_of_tracking_mm(path, errors)
+    got = list(metrics.contour_errors_of_tracking_um(path, errors))
     assert len(got) == 2
     for e, c in zip(errors, got):
-        np.testing.assert_array_equal(c, contour_error_mm(path, path - e * 1e-3))
+        whole = contour_error_mm(path, path - e * 1e-3) * 1e3
+        np.testing.assert_array_equal(c, whole)
+        assert (metrics.contour_summary(c)
+                == {"max_um": float(np.max(whole)),
+                    "rms_um": float(np.sqrt(np.mean(whole ** 2)))})
     # a path of one point: the distance to it
     one = np.zeros((4, 3))
     e = np.ones((4, 3)) * 1e3
-    np.testing.assert_array_equal(metrics.contour_errors_of_tracking_mm(one, [e])[0],
-                                  np.full(4, np.sqrt(3.0)))
+    np.testing.assert_array_equal(next(metrics.contour_errors_of_tracking_um(one, [e])),
+                                  np.full(4, np.sqrt(3.0) * 1e3))
