@@ -3,11 +3,13 @@
     PYTHONPATH=. python benchmarks/refine.py [--programs circle3d,fan,pocket,drill_pocket]
                                              [--plants lugre_strict,...] [--gain 1.0]
                                              [--solver piqp] [--start-scenarios 0.0]
-                                             [--smoke]
+                                             [--iterations 2] [--smoke]
 
 For each sample program and plant: the main job's NMPFP table (on the nominal model) is
 run on the plant, logged (the run-log format, written and read back through
-postproc.identify.log), refined, run again, logged, refined again and run a third time.
+postproc.identify.log), refined, run again, logged, refined again and run a third time
+(``--iterations``: how many refines). Each refine is given the history the last one left
+(postproc.refine.history: the measured guard, as the CLI's ``<stem>.refine.npz``).
 Every run has its own noise seed, a table shifted by a random −2 … +2 ms against the
 motion (timing jitter), and a random rest logged before and after the program (so the
 log is aligned by its commanded path). Prints per axis the true max tracking error
@@ -77,6 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--start-scenarios", default=None, metavar="S[,S...]",
                     help="the main job's nmpfp.start_scenarios, e.g. 0.0 (default: mill.yaml's)")
     ap.add_argument("--seed", type=int, default=19)
+    ap.add_argument("--iterations", type=int, default=2, help="refines per part and plant")
     ap.add_argument("--smoke", action="store_true",
                     help="a 2.7 s part (SMOKE_PART) on lugre_strict, for CI")
     args = ap.parse_args(argv)
@@ -110,40 +113,53 @@ def main(argv=None) -> int:
                 none = run_table(ref, machine, plant, np.zeros((len(ref), 3)),
                                  seed=int(rng.integers(1, 2**31))).error_um
                 table = base
+                history = None
                 maxes = [np.abs(none).max(0)]
                 shifts = []
-                for it in range(3):
+                verdicts = []
+                for it in range(args.iterations + 1):
                     run, log = logged_run(ref, machine, plant, table, rng, folder,
                                           f"{prog}_{pname}_{it}")
                     maxes.append(np.abs(run.error_um).max(0))
-                    if it == 2:
+                    if it == args.iterations:
                         break
                     aligned = align_run(log, ref, table, prog, "the table")
                     assert aligned.start == run.lead, (aligned.start, run.lead)
                     shifts.append(aligned.table_shift_s)
                     res = refine(ref, machine, [aligned], table, gain=args.gain,
-                                 solver=args.solver)
-                    table = res.compensation.u_c_V
-                m = np.array(maxes)                # none, nmpfp, refine 1, refine 2
+                                 history=history, solver=args.solver)
+                    table, history = res.compensation.u_c_V, res.history
+                    worse = [f"{s.axis}@{s.start_s:.1f}s" for s in res.stretches
+                             if s.status == "worse"]
+                    if worse:
+                        verdicts.append(f"refine {it + 1} backtracked " + ", ".join(worse))
+                m = np.array(maxes)                # none, nmpfp, refine 1, refine 2, ...
                 red = 100 * (1 - m / np.where(m[0] > 0, m[0], 1))
                 print(f"-- {prog} on {pname} ({time.perf_counter() - t0:.0f} s; table shifts "
                       + ", ".join(f"{s[0] * 1e3:+.2f}" for s in shifts) + " ms X)")
-                print(f"   {'axis':<5}{'none':>8}{'nmpfp':>8}{'ref 1':>8}{'ref 2':>8}"
-                      f"{'red nmpfp':>11}{'red 1':>8}{'red 2':>8}")
+                for v in verdicts:
+                    print(f"   guard: {v}")
+                cols = ["none", "nmpfp"] + [f"ref {i + 1}" for i in range(args.iterations)]
+                print(f"   {'axis':<5}" + "".join(f"{c:>8}" for c in cols)
+                      + f"{'red nmpfp':>11}" + "".join(f"{'red ' + str(i + 1):>8}"
+                                                       for i in range(args.iterations)))
                 for j, a in enumerate(AXIS_NAMES):
                     if not moving[j]:
                         continue
                     print(f"   {a:<5}" + "".join(f"{v:8.2f}" for v in m[:, j])
-                          + f"{red[1, j]:10.1f}%{red[2, j]:7.1f}%{red[3, j]:7.1f}%")
-                    worst_red[(prog, pname, a)] = red[3, j]
-                    for i in (2, 3):
+                          + f"{red[1, j]:10.1f}%"
+                          + "".join(f"{red[i, j]:7.1f}%" for i in range(2, m.shape[0]))
+                          + "".join(" ↑" if m[i, j] > m[i - 1, j] else ""
+                                    for i in range(2, m.shape[0]))[:2])
+                    worst_red[(prog, pname, a)] = red[-1, j]
+                    for i in range(2, m.shape[0]):
                         if m[i, j] > m[i - 1, j]:
                             worsened.append(f"{prog}/{pname}/{a}: {m[i - 1, j]:.2f} -> "
                                             f"{m[i, j]:.2f} µm at iteration {i - 1}")
                 sys.stdout.flush()
     vals = np.array(list(worst_red.values()))
     low = [f"{p}/{q}/{a} {v:.1f} %" for (p, q, a), v in worst_red.items() if v < 90.0]
-    print(f"\nrefine 2 reduction over all moving axes: min {vals.min():.1f} %, "
+    print(f"\nrefine {args.iterations} reduction over all moving axes: min {vals.min():.1f} %, "
           f"median {np.median(vals):.1f} %; below 90 %: {', '.join(low) if low else 'none'}")
     print("worse from one iteration to the next: " + ("; ".join(worsened) if worsened else "none"))
     return 0

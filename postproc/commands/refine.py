@@ -1,7 +1,8 @@
 """Learn from logged runs of a part: new tables that make the next run better (issue 19).
 
     postproc refine PROGRAM --machine M --log RUN [--log RUN2 ...] [--table T.npz]
-                    [-o DIR] [--gain G] [--writers csv,...] [--dac-limit-V 10]
+                    [--history H.refine.npz] [-o DIR] [--gain G] [--writers csv,...]
+                    [--dac-limit-V 10]
                     [--jobs N] [--no-plot] [--quiet]
 
 A shop runs the main job's tables on the machine with the run logger on (the run-log
@@ -17,6 +18,13 @@ that step; within the Δū bound (the linuxcnc writer's ``du_max_V`` when its ta
 written, else ``nmpfp.du_max_V``). An
 axis whose next run is not predicted better keeps its table (said on stderr). Several
 logs of the same table are averaged (less noise).
+
+The measured guard (postproc.refine.history): with the tables, refine writes
+<stem>.refine.npz, the measured max per stretch of motion of the best run so far and its
+table. The next refine (--history, else <DIR>/<stem>.refine.npz when it is the history of
+the table played) compares the new logs with it: a stretch whose measured max got worse
+goes back half way to the better table and learns nothing from the worse log (said on
+stderr and in the report's solver.refine.guard); the others learn from the new log.
 
 The table the runs played is --table (a <stem>.npz of the main job or of the last
 refine), else <DIR>/<stem>.npz when it exists, else the u_c of the first log. The
@@ -43,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "of the same table")
     p.add_argument("--table", type=Path, default=None, metavar="T.npz",
                    help="the table the runs played (<stem>.npz); default <DIR>/<stem>.npz")
+    p.add_argument("--history", type=Path, default=None, metavar="H.refine.npz",
+                   help="what the refine that wrote the table left (the measured guard's "
+                        "memory); default <DIR>/<stem>.refine.npz when it is the table's")
     p.add_argument("-o", "--output-dir", type=Path, default=None,
                    help="folder for the outputs (default: next to the program)")
     p.add_argument("--gain", type=float, default=None,
@@ -123,7 +134,8 @@ def run_refine(args: argparse.Namespace) -> str:
     from postproc.outputs import check_writers
     from postproc.progress import Progress, warn
     from postproc.refine.align import CMD_TOLERANCE_MM, align_run
-    from postproc.refine.learn import refine
+    from postproc.refine.history import history_name, history_producer, read_history
+    from postproc.refine.learn import check_history, refine
 
     t0 = time.perf_counter()
     machine = load_machine(args.machine)
@@ -171,12 +183,37 @@ def run_refine(args: argparse.Namespace) -> str:
         log = read_run_log(path, machine.sample_period_s, args.dac_limit_V)
         runs.append(align_run(log, reference, table, args.program.name,
                               str(table_path) if table_path is not None else "the table"))
+    played = table if table is not None else runs[0].uc_V
+    history_path = args.history
+    history = None
+    if history_path is not None:
+        history = read_history(history_path)
+        try:
+            check_history(history, reference.position_mm, played)
+        except InputError as exc:
+            raise InputError(f"{history_path}: {exc}") from None
+    elif (out_dir / history_name(stem)).is_file():
+        history_path = out_dir / history_name(stem)
+        history = read_history(history_path)
+        try:
+            check_history(history, reference.position_mm, played)
+        except InputError as exc:
+            if not args.quiet:
+                warn(f"{history_path} is not the history of the table played ({exc}): the "
+                     f"measured guard starts over from these logs")
+            history, history_path = None, None
     t_read = time.perf_counter() - t0
-    res = refine(reference, machine, runs, table, gain=args.gain, jobs=jobs,
+    res = refine(reference, machine, runs, table, gain=args.gain, history=history, jobs=jobs,
                  progress=Progress("refine", args.quiet))
     for j in np.flatnonzero(res.kept):
         warn(f"axis {AXIS_NAMES[j]}: the new table is not predicted to beat the logged run "
              f"(max {np.abs(res.learned_um[:, j]).max():.2f} µm): keeping the table it ran")
+    for st in res.stretches:
+        if st.status == "worse":
+            warn(f"axis {st.axis}, {st.start_s:.3f}–{st.end_s:.3f} s: measured max "
+                 f"{st.measured_um:.2f} µm, the best run before {st.anchor_um:.2f} µm: this "
+                 f"stretch goes back " + ("half way to the better table" if st.fraction > 0
+                                          else "to the better table (held)"))
     t_learn = time.perf_counter() - t0 - t_read
     comp = res.compensation
     # which reference the table is on, as the main job's report says (solver.reference)
@@ -197,6 +234,14 @@ def run_refine(args: argparse.Namespace) -> str:
              "through_model_axes": [AXIS_NAMES[j] for j in np.flatnonzero(res.through_model)],
              "cutoff_Hz": {a: float(res.cutoff_Hz[j]) for j, a in enumerate(AXIS_NAMES)},
              "kept_axes": [AXIS_NAMES[j] for j in np.flatnonzero(res.kept)],
+             "history": str(history_path) if history_path is not None else None,
+             "iteration": res.history.iteration,
+             "guard": [{"axis": st.axis, "start_s": round(st.start_s, 6),
+                        "end_s": round(st.end_s, 6), "status": st.status,
+                        "measured_max_um": round(st.measured_um, 3),
+                        "best_before_max_um": (None if np.isnan(st.anchor_um)
+                                               else round(st.anchor_um, 3)),
+                        "step_fraction": st.fraction} for st in res.stretches],
              "log_start_rows": [r.start for r in runs],
              "table_shift_ms": [{a: (None if np.isnan(r.table_shift_s[j])
                                      else float(r.table_shift_s[j] * 1e3))
@@ -211,7 +256,8 @@ def run_refine(args: argparse.Namespace) -> str:
 
     return write_job_outputs(comp, machine, writers, out_dir, args.program, report,
                              inputs=[args.machine, *args.log], no_plot=args.no_plot,
-                             quiet=args.quiet, t0=t0)
+                             quiet=args.quiet, t0=t0,
+                             extra=(history_producer(res.history, stem),))
 
 
 def run(args: argparse.Namespace) -> int:

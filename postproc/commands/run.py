@@ -125,12 +125,14 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
 
 
 def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path, report, *,
-                      inputs: list, no_plot: bool, quiet: bool, t0: float) -> str:
+                      inputs: list, no_plot: bool, quiet: bool, t0: float,
+                      extra: tuple = ()) -> str:
     """Write the writers' files, the report and its figure as one set; the summary text.
 
     The one way the main job and ``refine`` write their outputs (``outputs.write_outputs``
     with the report's producer); ``t0`` is the command's start (``time.perf_counter()``)
-    for the total time in the summary; ``inputs`` are refused as output paths.
+    for the total time in the summary; ``inputs`` are refused as output paths; ``extra``
+    further producers of the same set (refine's history).
     """
     from dataclasses import replace
 
@@ -147,7 +149,8 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
 
     written = write_outputs(comp, machine, writers, out_dir, stem, program_path,
                             extra=[report_producer(report, f"{stem}.report",
-                                                   None if no_plot else figure)],
+                                                   None if no_plot else figure),
+                                   *extra],
                             inputs=inputs)
     if quiet:
         return ""

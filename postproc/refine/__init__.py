@@ -9,7 +9,10 @@
                            the others: NMPFP again with its target moved by what the
                            model missed (compensate(target_offset_mm=...)), then
                            that step: new tables
-      --guard-->           per axis, the old table where the next run is not predicted better
+      --guard-->           per stretch of motion, the log's measured max against the best
+                           run before (refine.history, <stem>.refine.npz): a worse stretch
+                           goes half way back to the better table; per axis, the old table
+                           where the next run is not predicted better
 
 :mod:`postproc.refine.virtual` runs a table on the virtual CNC and logs it in the same
 format (with timing jitter and a lead-in), for tests and ``benchmarks/refine.py``.

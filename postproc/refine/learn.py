@@ -48,10 +48,20 @@ lowers its own predicted max.
 Both aim at the commanded path R, not eq. (14)'s ideal motion P*: a run's error is R − P,
 and the friction-free lag R − P* alone can exceed what a 90 % reduction leaves.
 
-**Guard rail.** Per axis, the predicted next-run error must be below the logged one as the
-learning sees it, Q(e_j); otherwise the axis keeps the table it ran with, and the result
-says so. The predictions trust their models; a knife edge at a break-away (a rigid
-stick, backlash, the timing jitter of a run) is in neither.
+**The measured guard** (:mod:`postproc.refine.history`). The predictions trust their
+models, and a knife edge at a break-away (a rigid stick, backlash, a run's timing jitter)
+is in neither; the measured error is the only truth. So per axis and per stretch of
+motion (a chunk of :func:`~postproc.nmpfp.compensate.split_at_rests`), the log's measured
+max |R − P| is compared with that of the best run measured before (the anchor): a stretch
+that is worse by more than WORSE_TOLERANCE_UM goes back half way to the anchor's table
+and learns nothing from the worse log (a backtracking line search across runs; after
+MIN_FRACTION, the anchor is held); the others become the anchor and learn from the log,
+with the gain of the step that got there (a half step accepted: the next step is not
+larger than a full one). The first refine of a table has nothing to compare with.
+
+**Prediction guard.** Per axis, the predicted next-run error must also be below the
+logged one as the learning sees it, Q(e_j); otherwise the learned stretches keep the
+table they ran with, and the result says so.
 """
 
 from __future__ import annotations
@@ -66,6 +76,7 @@ from postproc.config import AXIS_NAMES, Machine
 from postproc.drive.model import AxisModel, machine_models, simulate_axis
 from postproc.errors import InputError
 from postproc.refine.align import AlignedRun
+from postproc.refine.history import MIN_FRACTION, History
 
 #: The learning filter passes the band where the axis' response to u_c is above this share
 #: of its peak (see the module docstring).
@@ -89,6 +100,28 @@ CG_ITERATIONS = 200
 CG_RTOL = 1e-6
 #: An axis whose reference moves less than this (mm) is not moving: nothing to learn.
 MOVING_MM = 1e-6
+#: A stretch is "worse" than its anchor when its measured max exceeds the anchor's by more
+#: than this, µm (the measurement's own noise: the strict plants' 0.1 µm rms and 0.1 µm
+#: scale; not the timing jitter, which the guard is to catch).
+WORSE_TOLERANCE_UM = 0.3
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """The measured guard's verdict on one stretch of one axis.
+
+    ``status``: ``"first"`` (nothing measured before), ``"better"`` (not worse than the
+    anchor: learned from), ``"worse"`` (back half way to the anchor), ``"held"`` (the
+    anchor's table, no step beat it). Times in s, errors in µm (measured max |R − P|).
+    """
+
+    axis: str
+    start_s: float
+    end_s: float
+    status: str
+    measured_um: float
+    anchor_um: float
+    fraction: float
 
 
 @dataclass(frozen=True)
@@ -116,6 +149,10 @@ class Refinement:
         γ per axis.
     table_shift_s : (n_logs, 3) ndarray
         Where each run's table ran against the motion (NaN unchecked).
+    stretches : tuple of Stretch
+        The measured guard's verdicts, per moving axis and stretch.
+    history : History
+        What the next refine of the new tables compares with.
     """
 
     compensation: Compensation
@@ -128,6 +165,8 @@ class Refinement:
     cutoff_Hz: np.ndarray
     gain: np.ndarray
     table_shift_s: np.ndarray
+    stretches: tuple
+    history: History
 
 
 def learning_cutoff_Hz(model: AxisModel) -> float:
@@ -238,6 +277,7 @@ def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
 
 def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
            table_uc_V: np.ndarray | None = None, *, gain: float | None = None,
+           history: History | None = None,
            cutoff_Hz: Sequence[float] | None = None, solver: str | None = None,
            executor=None, jobs: int = 1,
            progress: Callable[[int, int], None] | None = None) -> Refinement:
@@ -255,6 +295,10 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
         The table the runs played, which the step changes; None: the first run's logged u_c.
     gain : float, optional
         γ in (0, 1]; default MODEL_GAIN on axes without long rests, DEFAULT_GAIN on the others.
+    history : History, optional
+        What the refine that wrote the table left (:mod:`postproc.refine.history`): the
+        measured guard compares the logs with its anchors. None: the first refine of the
+        table (nothing to compare with). Its ``table_u_c_V`` must be the table played.
     cutoff_Hz : sequence of 3 floats, optional
         The learning filter's cut-off per axis; default :func:`learning_cutoff_Hz`.
     solver : str, optional
@@ -266,6 +310,12 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     Returns
     -------
     Refinement
+
+    Raises
+    ------
+    InputError
+        A gain outside (0, 1], no runs, a moving axis missing from a log, or a history of
+        another reference or table.
     """
     if gain is not None and not 0.0 < gain <= 1.0:
         raise InputError(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
@@ -276,6 +326,7 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     Ts = reference.sample_period_s
     models = machine_models(machine)
     old = np.asarray(table_uc_V if table_uc_V is not None else runs[0].uc_V, dtype=float).copy()
+    check_history(history, R, old)
     moving = np.ptp(R, axis=0) > MOVING_MM
     cut = np.array([learning_cutoff_Hz(m) for m in models] if cutoff_Hz is None
                    else cutoff_Hz, dtype=float)
@@ -285,8 +336,6 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
     meas = R.copy()
     learned = np.zeros((n, 3))
     predicted = np.zeros((n, 3))
-    u_new = old.copy()
-    kept = np.zeros(3, dtype=bool)
     through_model = np.array([moving[j] and len(split_at_rests(R[:, j], machine.nmpfp)) == 1
                               for j in range(3)])
     gains = np.array([(MODEL_GAIN if through_model[j] else DEFAULT_GAIN) if gain is None
@@ -298,26 +347,147 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
                                  f"the log has no columns for it")
         meas[:, j] = np.mean([r.meas_mm[:, j] for r in runs], axis=0)
         learned[:, j] = zero_phase_lowpass(R[:, j] - meas[:, j], cut[j], Ts) * 1e3
-    if through_model.any():
-        _model_update(reference, machine, runs, models, through_model, gains, cut, solver,
-                      executor, jobs, progress, u_new, predicted)
+    measured_um = (R - meas) * 1e3
+    guard = measured_guard(R, measured_um, old, history, moving, machine, Ts)
+    u_new = guard.table.copy()
+    kept = np.zeros(3, dtype=bool)
+    model_axes = through_model & (guard.scale.max(axis=0) > 0.0)
+    if model_axes.any():
+        _model_update(reference, machine, runs, models, model_axes,
+                      gains * guard.scale.max(axis=0), cut, solver, executor, jobs, progress,
+                      u_new, predicted)
     for j, m in enumerate(models):
         if not moving[j]:
             continue
-        if not through_model[j]:
-            du = learning_step(m, R[:, j] - meas[:, j], gains[j], Ts, cut[j],
-                               learning_weight(R[:, j]))
-            u_new[:, j] = rate_limited(old[:, j] + du, du_max)
+        learn = guard.scale[:, j] > 0.0
+        if not through_model[j] and learn.any():
+            # the worse stretches learn nothing from this log (their error is the step's)
+            e = np.where(learn, R[:, j] - meas[:, j], 0.0)
+            du = learning_step(m, e, gains[j], Ts, cut[j], learning_weight(R[:, j]))
+            u_new[:, j] = guard.table[:, j] + guard.scale[:, j] * du
+        if not through_model[j] or not model_axes[j]:
+            u_new[:, j] = rate_limited(u_new[:, j], du_max)
             predicted[:, j] = learned[:, j] - linear_response_mm(m, u_new[:, j] - old[:, j]) * 1e3
-        if np.abs(predicted[:, j]).max() >= np.abs(learned[:, j]).max():
+        if learn.any() and np.abs(predicted[:, j]).max() >= np.abs(learned[:, j]).max():
             kept[j] = True
-            u_new[:, j] = old[:, j]
-            predicted[:, j] = learned[:, j]
+            back = np.where(learn, old[:, j], guard.table[:, j])
+            u_new[:, j] = old[:, j] if np.array_equal(back, old[:, j]) else rate_limited(back,
+                                                                                        du_max)
+            predicted[:, j] = learned[:, j] - linear_response_mm(m, u_new[:, j] - old[:, j]) * 1e3
+    new_history = History(references_mm=R.copy(), table_u_c_V=u_new.copy(),
+                          anchor_u_c_V=guard.anchor, anchor_max_um=guard.anchor_max_um,
+                          trial_fraction=guard.fraction,
+                          iteration=1 if history is None else history.iteration + 1)
     comp = nominal_compensation(reference, machine, u_new, kept)
     shifts = np.array([r.table_shift_s for r in runs])
-    return Refinement(compensation=comp, measured_um=(R - meas) * 1e3, predicted_um=predicted,
+    return Refinement(compensation=comp, measured_um=measured_um, predicted_um=predicted,
                       learned_um=learned, kept=kept, moving=moving, through_model=through_model,
-                      cutoff_Hz=cut, gain=gains, table_shift_s=shifts)
+                      cutoff_Hz=cut, gain=gains, table_shift_s=shifts,
+                      stretches=guard.stretches, history=new_history)
+
+
+def check_history(history: History | None, R_mm: np.ndarray, table_uc_V: np.ndarray) -> None:
+    """Refuse a history that is not the one of this reference and table.
+
+    Raises
+    ------
+    InputError
+        Another shape, another reference (CMD tolerance of the alignment) or another table
+        (1 µV: the table is the one the history's refine wrote).
+    """
+    if history is None:
+        return
+    from postproc.refine.align import CMD_TOLERANCE_MM
+
+    if history.references_mm.shape != R_mm.shape:
+        raise InputError(f"refine history: {history.references_mm.shape[0]} samples, the "
+                         f"program's reference has {R_mm.shape[0]}: another program")
+    if np.abs(history.references_mm - R_mm).max() > CMD_TOLERANCE_MM:
+        raise InputError("refine history: its reference is not the program's: another program")
+    dev = np.abs(history.table_u_c_V - table_uc_V)
+    if dev.max() > 1e-6:
+        k, j = np.unravel_index(int(np.argmax(dev)), dev.shape)
+        raise InputError(f"refine history: the table it was written with is not the table "
+                         f"played: axis {AXIS_NAMES[j]} at sample {k} the history has "
+                         f"{history.table_u_c_V[k, j]:.6f} V, the table {table_uc_V[k, j]:.6f} V")
+
+
+@dataclass(frozen=True)
+class _Guard:
+    """The measured guard's result, (N, 3) arrays: ``table`` the start of the new table
+    (the old one where it learns, half way to the anchor where it got worse), ``scale``
+    the learning step's gain factor (0: no learning), ``anchor``/``anchor_max_um``/
+    ``fraction`` the new history's, and the verdicts."""
+
+    table: np.ndarray
+    scale: np.ndarray
+    anchor: np.ndarray
+    anchor_max_um: np.ndarray
+    fraction: np.ndarray
+    stretches: tuple
+
+
+def measured_guard(R_mm: np.ndarray, measured_um: np.ndarray, table_uc_V: np.ndarray,
+                   history: History | None, moving: np.ndarray, machine: Machine,
+                   Ts_s: float) -> _Guard:
+    """Per axis and stretch, the logged max against the anchor's (module docstring).
+
+    Parameters
+    ----------
+    R_mm : (N, 3) ndarray
+    measured_um : (N, 3) ndarray
+        R − P of the log(s), µm.
+    table_uc_V : (N, 3) ndarray
+        The table the logs played.
+    history : History or None
+    moving : (3,) bool
+    machine : Machine
+        ``nmpfp`` (the stretches: :func:`postproc.nmpfp.compensate.split_at_rests`).
+    Ts_s : float
+
+    Returns
+    -------
+    _Guard
+    """
+    from postproc.nmpfp.compensate import split_at_rests
+
+    n = R_mm.shape[0]
+    table = table_uc_V.copy()
+    scale = np.zeros((n, 3))
+    anchor = table_uc_V.copy()
+    anchor_max = np.full((n, 3), np.nan)
+    fraction = np.zeros((n, 3))
+    verdicts = []
+    for j in np.flatnonzero(moving):
+        for s, e in split_at_rests(R_mm[:, j], machine.nmpfp):
+            sl = slice(s, e)
+            now = float(np.abs(measured_um[sl, j]).max())
+            before = np.nan if history is None else float(history.anchor_max_um[s, j])
+            f = 1.0 if history is None else float(history.trial_fraction[s, j])
+            if np.isnan(before) or now <= before + WORSE_TOLERANCE_UM:
+                # not worse: this run is the anchor now, and it is learned from with the
+                # gain of the step that got here (held: nothing more)
+                status = "first" if np.isnan(before) else ("held" if f == 0.0 else "better")
+                g = min(1.0, 2.0 * f)
+                scale[sl, j] = g
+                anchor_max[sl, j] = now
+                fraction[sl, j] = 1.0 if g > 0.0 else 0.0
+            else:
+                # worse: half way back to the anchor; the anchor and its max stay
+                status = "held" if f == 0.0 else "worse"
+                a = history.anchor_u_c_V[sl, j]
+                half = 0.5 * f
+                if half < MIN_FRACTION:
+                    half = 0.0
+                table[sl, j] = a + (half / f if f > 0.0 else 0.0) * (table_uc_V[sl, j] - a)
+                anchor[sl, j] = a
+                anchor_max[sl, j] = before
+                fraction[sl, j] = half
+            verdicts.append(Stretch(axis=AXIS_NAMES[j], start_s=s * Ts_s, end_s=e * Ts_s,
+                                    status=status, measured_um=now, anchor_um=before,
+                                    fraction=float(fraction[s, j])))
+    return _Guard(table=table, scale=scale, anchor=anchor, anchor_max_um=anchor_max,
+                  fraction=fraction, stretches=tuple(verdicts))
 
 
 def _model_update(reference, machine, runs, models, axes, gains, cut, solver, executor, jobs,

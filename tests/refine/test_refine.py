@@ -259,7 +259,9 @@ def _shop(tmp_path, root, mill, job, shift_s=0.001):
 
 @pytest.mark.slow
 def test_cli_refines_next_to_the_program_and_reports(tmp_path, root, mill, job, capsys):
+    import shutil
     prog, machine, table = _shop(tmp_path, root, mill, job)
+    shutil.copy(tmp_path / "part.npz", tmp_path / "main.npz")
     capsys.readouterr()
     assert main(["refine", str(prog), "--machine", machine, "--log",
                  str(tmp_path / "run1.csv"), "--writers", "csv,npz", "--no-plot",
@@ -281,6 +283,32 @@ def test_cli_refines_next_to_the_program_and_reports(tmp_path, root, mill, job, 
     for a in ("X", "Y"):
         assert (m["next run (predicted)"]["axes"][a]["max_tracking_error_um"]
                 < m["logged run (measured)"]["axes"][a]["max_tracking_error_um"])
+    # the measured guard's memory is written with the tables, and the next refine of them
+    # finds it and compares the new log with it
+    assert info["iteration"] == 1 and info["history"] is None
+    assert {g["status"] for g in info["guard"]} == {"first"}
+    with np.load(tmp_path / "part.refine.npz") as d:
+        np.testing.assert_array_equal(d["table_u_c_V"], new)
+        np.testing.assert_array_equal(d["anchor_u_c_V"], table)
+    run = run_table(job[1], mill, STRICT, new, shift_s=-0.001, seed=6, lead=40, tail=10)
+    write_log(tmp_path / "run2.csv", run.log)
+    assert main(["refine", str(prog), "--machine", machine, "--log",
+                 str(tmp_path / "run2.csv"), "--writers", "csv,npz", "--no-plot",
+                 "--jobs", "1", "--quiet"]) == 0
+    info = json.loads((tmp_path / "part.report.json").read_text())["solver"]["refine"]
+    assert info["iteration"] == 2 and info["history"] == str(tmp_path / "part.refine.npz")
+    assert all(g["best_before_max_um"] is not None for g in info["guard"])
+    assert {g["status"] for g in info["guard"]} <= {"better", "worse"}
+    # the history of another table, given explicitly: refused, nothing written
+    capsys.readouterr()
+    before = (tmp_path / "part.npz").stat().st_mtime_ns
+    assert main(["refine", str(prog), "--machine", machine, "--log",
+                 str(tmp_path / "run1.csv"), "--table", str(tmp_path / "main.npz"),
+                 "--history", str(tmp_path / "part.refine.npz"), "--no-plot", "--jobs", "1",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "part.refine.npz: refine history: the table it was written with is not" in err, err
+    assert (tmp_path / "part.npz").stat().st_mtime_ns == before
 
 
 def test_cli_bad_logs_exit_2_and_write_nothing(tmp_path, root, mill, job, capsys):
@@ -344,3 +372,65 @@ def test_tables_for_the_stream_writer_take_its_own_du(tmp_path, root, mill):
     assert tables_machine(m, ("linuxcnc", "npz")).nmpfp.du_max_V == 0.011
     assert tables_machine(m, ("csv", "npz")).nmpfp.du_max_V == mill.nmpfp.du_max_V
     assert tables_machine(mill, ("linuxcnc",)).nmpfp.du_max_V == mill.nmpfp.du_max_V
+
+
+def test_measured_guard_backtracks_a_worse_stretch_and_learns_on_the_others(mill, rest_job):
+    """The second refine gets a log whose X got worse on its first stretch (a bump added to
+    the measured error there): that stretch goes half way back to the table of the better
+    run and learns nothing, each further worse log halves again until the better table is
+    held (the line search across runs); the other stretches learn from the log."""
+    from postproc.nmpfp.compensate import split_at_rests
+    from postproc.refine.history import MIN_FRACTION
+
+    _, ref, table0 = rest_job
+    R = ref.position_mm
+    chunks = split_at_rests(R[:, 0], mill.nmpfp)
+    assert len(chunks) == 2
+    s, e = chunks[0]
+    run = run_table(ref, mill, STRICT, table0, seed=3, lead=50)
+    res = refine(ref, mill, [align_run(run.log, ref, table0)], table0)
+    assert {st.status for st in res.stretches} == {"first"}
+    h = res.history
+    assert h.iteration == 1
+    np.testing.assert_array_equal(h.anchor_u_c_V, table0)
+    np.testing.assert_array_equal(h.table_u_c_V, res.compensation.u_c_V)
+    first_max = np.abs(res.measured_um[s:e, 0]).max()
+    assert h.anchor_max_um[s, 0] == pytest.approx(first_max)
+    table = res.compensation.u_c_V
+    fractions = []
+    for it in range(5):
+        run = run_table(ref, mill, STRICT, table, seed=4 + it, lead=50)
+        a = align_run(run.log, ref, table)
+        meas = a.meas_mm.copy()
+        meas[s + (e - s) // 2, 0] -= 0.05                      # X 50 µm worse on stretch 0
+        a = dataclasses.replace(a, meas_mm=meas)
+        nxt = refine(ref, mill, [a], table, history=h)
+        by = {(st.axis, st.start_s): st for st in nxt.stretches}
+        x0 = by[("X", s * 1e-3)]
+        assert x0.anchor_um == pytest.approx(first_max) and x0.measured_um > 40.0
+        fractions.append(x0.fraction)
+        inner = slice(s + 50, e - 50)
+        ratio = x0.fraction / h.trial_fraction[s, 0] if x0.fraction > 0 else 0.0
+        back = h.anchor_u_c_V[inner, 0] + ratio * (table[inner, 0] - h.anchor_u_c_V[inner, 0])
+        np.testing.assert_allclose(nxt.compensation.u_c_V[inner, 0], back, atol=1e-9)
+        if it == 0:
+            # the others were not worse: they learn from this log (a new table there)
+            assert all(st.status == "better" for k, st in by.items() if k != ("X", s * 1e-3))
+            s1, e1 = chunks[1]
+            assert np.abs(nxt.compensation.u_c_V[s1 + 50:e1 - 50, 0]
+                          - table[s1 + 50:e1 - 50, 0]).max() > 1e-4
+        assert nxt.history.iteration == it + 2
+        h, table = nxt.history, nxt.compensation.u_c_V
+    assert fractions == [0.5, 0.25, MIN_FRACTION, 0.0, 0.0], fractions
+    assert x0.status == "held"
+    np.testing.assert_allclose(table[s + 50:e - 50, 0], table0[s + 50:e - 50, 0], atol=1e-9)
+
+
+def test_a_history_of_another_table_is_refused(mill, rest_job):
+    _, ref, table = rest_job
+    run = run_table(ref, mill, STRICT, table, seed=3, lead=50)
+    a = align_run(run.log, ref, table)
+    h = refine(ref, mill, [a], table).history
+    with pytest.raises(ValueError, match=r"refine history: the table it was written with is "
+                                         r"not the table played: axis X at sample \d+"):
+        refine(ref, mill, [a], table, history=h)
