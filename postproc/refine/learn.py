@@ -51,7 +51,7 @@ and the friction-free lag R − P* alone can exceed what a 90 % reduction leaves
 **The measured guard** (:mod:`postproc.refine.history`). The predictions trust their
 models, and a knife edge at a break-away (a rigid stick, backlash, a run's timing jitter)
 is in neither; the measured error is the only truth. So per axis and per stretch of
-motion (a chunk of :func:`~postproc.nmpfp.compensate.split_at_rests`), the log's measured
+motion (:func:`guard_stretches`: a stop, its rest and the next start), the log's measured
 max |R − P| is compared with that of the best run measured before (the anchor): a stretch
 that is worse by more than WORSE_TOLERANCE_UM goes back half way to the anchor's table
 and learns nothing from the worse log (a backtracking line search across runs; after
@@ -368,7 +368,9 @@ def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
         if not through_model[j] or not model_axes[j]:
             u_new[:, j] = rate_limited(u_new[:, j], du_max)
             predicted[:, j] = learned[:, j] - linear_response_mm(m, u_new[:, j] - old[:, j]) * 1e3
-        if learn.any() and np.abs(predicted[:, j]).max() >= np.abs(learned[:, j]).max():
+        # on what was learned (a worse stretch's error is not the step's to remove)
+        if learn.any() and (np.abs(predicted[learn, j]).max()
+                            >= np.abs(learned[learn, j]).max()):
             kept[j] = True
             back = np.where(learn, old[:, j], guard.table[:, j])
             u_new[:, j] = old[:, j] if np.array_equal(back, old[:, j]) else rate_limited(back,
@@ -427,6 +429,31 @@ class _Guard:
     stretches: tuple
 
 
+def guard_stretches(R_mm: np.ndarray, cfg) -> list[tuple[int, int]]:
+    """The stretches [start, end) the measured guard judges on one axis, (N,) -> list.
+
+    A start after a long rest (``cfg.rest_samples``, as
+    :func:`postproc.nmpfp.compensate.split_at_rests`) depends on the rest before it and
+    on the stop before that: the u_c around the stop sets the friction state the drive
+    holds (creeps) through the rest, and so the next break-away. So the stretches are
+    cut where the drive forgets: in steady sliding, at the fastest sample of the middle
+    half of each motion between two long rests; each stretch holds one stop, its rest and
+    the start after it, judged (and backtracked) together.
+    """
+    n = R_mm.shape[0]
+    v = np.abs(np.diff(R_mm))
+    idx = np.flatnonzero(v > 0.0)
+    rests = [(int(a), int(b)) for a, b in zip(idx[:-1], idx[1:]) if b - a >= cfg.rest_samples]
+    cuts = []
+    for (_, lo), (hi, _) in zip(rests[:-1], rests[1:]):
+        # the motion from the end of one long rest (lo) to the start of the next (hi)
+        q = (hi - lo) // 4
+        cuts.append(int(lo + q + np.argmax(v[lo + q:hi - q + 1])))
+    cuts = [c for c in cuts if 0 < c < n]
+    bounds = [0] + sorted(set(cuts)) + [n]
+    return [(s, e) for s, e in zip(bounds[:-1], bounds[1:]) if e > s]
+
+
 def measured_guard(R_mm: np.ndarray, measured_um: np.ndarray, table_uc_V: np.ndarray,
                    history: History | None, moving: np.ndarray, machine: Machine,
                    Ts_s: float) -> _Guard:
@@ -442,15 +469,13 @@ def measured_guard(R_mm: np.ndarray, measured_um: np.ndarray, table_uc_V: np.nda
     history : History or None
     moving : (3,) bool
     machine : Machine
-        ``nmpfp`` (the stretches: :func:`postproc.nmpfp.compensate.split_at_rests`).
+        ``nmpfp`` (the stretches: :func:`guard_stretches`).
     Ts_s : float
 
     Returns
     -------
     _Guard
     """
-    from postproc.nmpfp.compensate import split_at_rests
-
     n = R_mm.shape[0]
     table = table_uc_V.copy()
     scale = np.zeros((n, 3))
@@ -459,7 +484,7 @@ def measured_guard(R_mm: np.ndarray, measured_um: np.ndarray, table_uc_V: np.nda
     fraction = np.zeros((n, 3))
     verdicts = []
     for j in np.flatnonzero(moving):
-        for s, e in split_at_rests(R_mm[:, j], machine.nmpfp):
+        for s, e in guard_stretches(R_mm[:, j], machine.nmpfp):
             sl = slice(s, e)
             now = float(np.abs(measured_um[sl, j]).max())
             before = np.nan if history is None else float(history.anchor_max_um[s, j])

@@ -374,17 +374,45 @@ def test_tables_for_the_stream_writer_take_its_own_du(tmp_path, root, mill):
     assert tables_machine(mill, ("linuxcnc",)).nmpfp.du_max_V == mill.nmpfp.du_max_V
 
 
-def test_measured_guard_backtracks_a_worse_stretch_and_learns_on_the_others(mill, rest_job):
+TWO_RESTS_PART = REST_PART.replace("G1 X0 Y0\n", "G1 X0 Y0\nG4 P0.6\nG1 X6 Y3\n")
+
+
+@pytest.fixture(scope="module")
+def two_rests_job(mill, tmp_path_factory):
+    """TWO_RESTS_PART's reference and its main-job table."""
+    p = tmp_path_factory.mktemp("rests") / "rests.nc"
+    p.write_text(TWO_RESTS_PART)
+    ref = program_reference(p, mill)
+    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+
+
+def test_guard_stretches_hold_a_stop_its_rest_and_the_next_start(mill, two_rests_job):
+    """Cut once, in the motion between the two rests, where it is fastest (steady sliding)."""
+    from postproc.refine.learn import guard_stretches
+    R = two_rests_job[1].position_mm[:, 0]
+    (s0, e0), (s1, e1) = guard_stretches(R, mill.nmpfp)
+    assert s0 == 0 and e0 == s1 and e1 == R.shape[0]
+    v = np.abs(np.diff(R))
+    moving = np.flatnonzero(v > 0)
+    gaps = np.flatnonzero(np.diff(moving) >= mill.nmpfp.rest_samples)
+    assert gaps.size == 2
+    lo, hi = moving[gaps[0] + 1], moving[gaps[1]]            # the motion between the rests
+    assert lo < e0 < hi and v[e0] == pytest.approx(v[lo:hi].max())
+    assert guard_stretches(np.zeros(500), mill.nmpfp) == [(0, 500)]
+
+
+def test_measured_guard_backtracks_a_worse_stretch_and_learns_on_the_others(mill,
+                                                                            two_rests_job):
     """The second refine gets a log whose X got worse on its first stretch (a bump added to
     the measured error there): that stretch goes half way back to the table of the better
     run and learns nothing, each further worse log halves again until the better table is
     held (the line search across runs); the other stretches learn from the log."""
-    from postproc.nmpfp.compensate import split_at_rests
     from postproc.refine.history import MIN_FRACTION
+    from postproc.refine.learn import guard_stretches
 
-    _, ref, table0 = rest_job
+    _, ref, table0 = two_rests_job
     R = ref.position_mm
-    chunks = split_at_rests(R[:, 0], mill.nmpfp)
+    chunks = guard_stretches(R[:, 0], mill.nmpfp)
     assert len(chunks) == 2
     s, e = chunks[0]
     run = run_table(ref, mill, STRICT, table0, seed=3, lead=50)
