@@ -77,14 +77,15 @@ def read_history(path: str | Path) -> History:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as d:
-            arrays = {f: np.asarray(d[f], dtype=float) for f in FIELDS}
-            iteration = int(d["iteration"])
+            missing = [f for f in (*FIELDS, "iteration") if f not in d.files]
+            arrays = {f: np.asarray(d[f], dtype=float) for f in FIELDS if f not in missing}
+            iteration = None if missing else int(d["iteration"])
     except FileNotFoundError:
         raise InputError(f"{path}: --history: no such file") from None
-    except KeyError as exc:
-        raise InputError(f"{path}: --history: not a refine history (no array {exc})") from None
     except (OSError, ValueError) as exc:
         raise InputError(f"{path}: --history: cannot read it as .npz: {exc}") from None
+    if missing:
+        raise InputError(f"{path}: --history: not a refine history (no array '{missing[0]}')")
     try:
         h = History(iteration=iteration, **arrays)
     except InputError as exc:

@@ -462,3 +462,25 @@ def test_a_history_of_another_table_is_refused(mill, rest_job):
     with pytest.raises(ValueError, match=r"refine history: the table it was written with is "
                                          r"not the table played: axis X at sample \d+"):
         refine(ref, mill, [a], table, history=h)
+
+
+def test_history_round_trip_and_bad_files(tmp_path):
+    from postproc.errors import InputError
+    from postproc.refine.history import History, history_producer, read_history
+    rng = np.random.default_rng(1)
+    a = {f: rng.normal(size=(50, 3)) for f in ("references_mm", "table_u_c_V", "anchor_u_c_V",
+                                               "anchor_max_um", "trial_fraction")}
+    a["anchor_max_um"][:, 2] = np.nan                       # an axis that does not move
+    h = History(iteration=3, **a)
+    (path,) = history_producer(h, "part")(tmp_path)
+    assert path.name == "part.refine.npz"
+    back = read_history(path)
+    assert back.iteration == 3
+    for f, v in a.items():
+        np.testing.assert_array_equal(getattr(back, f), v)
+    np.savez(tmp_path / "bad.npz", references_mm=a["references_mm"])
+    with pytest.raises(InputError, match=r"bad.npz: --history: not a refine history \(no "
+                                         r"array 'table_u_c_V'"):
+        read_history(tmp_path / "bad.npz")
+    with pytest.raises(InputError, match="must all be"):
+        History(iteration=1, **dict(a, trial_fraction=np.zeros((49, 3))))
