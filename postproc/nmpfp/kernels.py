@@ -135,6 +135,85 @@ _NO_JAC = np.zeros((1, 1))
 _NO_DD = np.zeros((1, 2))
 
 
+def _window_errors_impl(M, fp, R, uc0, z, du_max, x0, Pstar, s, weighted, E_out, G_out,
+                        want_jac, dd_out):
+    """Flat loop behind :meth:`postproc.nmpfp.predict.Window.errors` for one friction model:
+    :func:`rollout`, then eq. (16)'s scaling to µm and the input-weight block, the same
+    arithmetic in the same order as the array form (tests/nmpfp/test_predict.py)."""
+    n_p = R.shape[0]
+    n_c = z.shape[0]
+    du = z * du_max
+    P = np.empty(n_p)
+    xe = np.empty(5)
+    if want_jac:
+        for i in range(n_p):
+            for j in range(n_c):
+                G_out[i, j] = 0.0
+    _rollout_fast(M, fp, R, uc0, du, x0, P, G_out, want_jac, xe, dd_out)
+    if want_jac:
+        fac = 1e3 * du_max
+        for i in range(n_p):
+            for j in range(n_c):
+                G_out[i, j] *= fac
+    for i in range(n_p):
+        E_out[i] = (P[i] - Pstar[i]) * 1e3
+    if weighted:
+        # √μ_i·u_c(k+i), u_c(k+i) = u_c(k) + Δū Σ_{j<i} z_j, held after n_c (eq. 13)
+        acc = 0.0
+        for i in range(n_p):
+            if i > 0:
+                acc += z[i - 1] if i - 1 < n_c else 0.0
+            E_out[n_p + i] = s[i] * (uc0 + du_max * acc)
+            if want_jac:
+                g = s[i] * du_max
+                for j in range(n_c):
+                    G_out[n_p + i, j] = g if j < i else 0.0
+                dd_out[n_p + i, 0] = 0.0
+                dd_out[n_p + i, 1] = 0.0
+
+
+_window_errors_fast = compiled(_window_errors_impl)
+
+
+def window_errors(M: np.ndarray, fp: np.ndarray, R: np.ndarray, uc0: float, z: np.ndarray,
+                  du_max: float, x0: np.ndarray, Pstar: np.ndarray, s: np.ndarray | None,
+                  E_out: np.ndarray, G_out: np.ndarray | None = None,
+                  dd_out: np.ndarray | None = None) -> None:
+    """E(z) of one friction model over a window, eqs. (13)-(16), and optionally G = ∂E/∂z.
+
+    Parameters
+    ----------
+    M, fp, R, uc0, x0
+        As :func:`rollout`.
+    z : (n_c,) ndarray
+        Δu_c(k … k+n_c-1) / Δū.
+    du_max : float
+        Δū, V.
+    Pstar : (n_p,) ndarray
+        P*(k+1 … k+n_p), mm.
+    s : (n_p,) ndarray or None
+        √μ_i of the input-weight rows (:meth:`postproc.nmpfp.predict.Predictor.input_weights`);
+        None: no such rows.
+    E_out : (n_p,) or (2·n_p,) ndarray, written
+        1e3·(P − P*) in µm, then √μ_i·u_c(k+i) when ``s`` is given.
+    G_out : (len(E_out), n_c) ndarray, optional, written
+        ∂E/∂z, µm (or √μ·V) per unit z.
+    dd_out : (len(E_out), 2) ndarray, written with G_out
+        ∂d/∂ω, ∂d/∂u_a of eq. (7) (zeros in the input-weight block).
+    """
+    weighted = s is not None
+    s_ = s if weighted else _NO_S
+    if G_out is None:
+        _window_errors_fast(M, fp, R, float(uc0), z, float(du_max), x0, Pstar, s_, weighted,
+                            E_out, _NO_JAC, False, _NO_DD)
+    else:
+        _window_errors_fast(M, fp, R, float(uc0), z, float(du_max), x0, Pstar, s_, weighted,
+                            E_out, G_out, True, dd_out)
+
+
+_NO_S = np.zeros(1)
+
+
 def _tracking_impl(uc0, target, du_max, z_out):
     """Flat loop behind :func:`tracking_increments` (numba-compiled when available)."""
     u = uc0

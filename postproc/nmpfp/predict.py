@@ -141,6 +141,8 @@ class Predictor:
     def __post_init__(self):
         if self.fps is None:
             object.__setattr__(self, "fps", self.fp[None, :].copy())
+        # asked for at every prediction: computed once (replace() builds a new instance)
+        object.__setattr__(self, "_width", 5 if np.any(self.fps[:, 10] > 0.0) else 4)
 
     @classmethod
     def from_model(cls, model: AxisModel, cfg: NmpfpConfig) -> "Predictor":
@@ -199,7 +201,7 @@ class Predictor:
     @property
     def state_width(self) -> int:
         """Entries of a model's state: 5 when a row has pre-sliding (the bristle z), else 4."""
-        return 5 if np.any(self.fps[:, 10] > 0.0) else 4
+        return self._width
 
     def states(self, x0: np.ndarray) -> np.ndarray:
         """x0 as (m, :attr:`state_width`): a (4,) state is the same for every model (e.g. at
@@ -232,6 +234,12 @@ class Predictor:
             kernels.rollout(self.M, self.fps[i], R_mm, float(uc0_V), du_V, x[i], P, None,
                             x_out[i])
 
+    def window(self, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
+               Pstar_mm: np.ndarray) -> "Window":
+        """The prediction of one window start: what :meth:`errors` needs besides z, prepared
+        once (the SCP evaluates E at a dozen iterates per window)."""
+        return Window(self, x0, uc0_V, R_mm, Pstar_mm)
+
     def errors(self, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray, Pstar_mm: np.ndarray,
                z: np.ndarray, G_out: np.ndarray | None = None,
                dd_out: np.ndarray | None = None) -> np.ndarray:
@@ -262,47 +270,82 @@ class Predictor:
             e_d(k+1 … k+n_p) in µm, eq. (10), model after model, each × 1/√m; then,
             with an input weight, √μ_i·u_c(k+i), i = 0 … n_p-1 (:meth:`input_weights`).
         """
-        m, n_p = self.n_models, self.n_p
-        if self.weighted:
-            rows = slice(m * n_p, None)
-            E_m = self._model_errors(x0, uc0_V, R_mm, Pstar_mm, z,
-                                     None if G_out is None else G_out[:m * n_p],
-                                     None if dd_out is None else dd_out[:m * n_p])
-            s = self.input_weights(x0, R_mm)
-            # u_c(k+i) = u_c(k) + Δū Σ_{j<i} z_j, held after n_c (eq. 13)
-            U = np.empty(n_p)
-            U[0] = 0.0
-            U[1:] = np.cumsum(np.concatenate([z, np.zeros(max(0, n_p - 1 - z.shape[0]))])
-                              [:n_p - 1])
-            U = s * (uc0_V + self.du_max_V * U)
-            if G_out is not None:
-                G_out[rows] = np.tril(np.ones((n_p, z.shape[0])), -1) * (s * self.du_max_V)[:, None]
-            if dd_out is not None:
-                dd_out[rows] = 0.0
-            return np.concatenate([E_m, U])
-        return self._model_errors(x0, uc0_V, R_mm, Pstar_mm, z, G_out, dd_out)
+        return self.window(x0, uc0_V, R_mm, Pstar_mm).errors(z, G_out, dd_out)
 
-    def _model_errors(self, x0, uc0_V, R_mm, Pstar_mm, z, G_out, dd_out) -> np.ndarray:
-        m, n_p = self.n_models, self.n_p
-        du = z * self.du_max_V
+
+class Window:
+    """:meth:`Predictor.errors` at one window start, x0, u_c(k), R and P* fixed
+    (:meth:`Predictor.window`): E(z) and G(z) for any iterate z."""
+
+    __slots__ = ("pred", "uc0_V", "R_mm", "Pstar_mm", "x_nominal", "xs", "weights", "_G_w")
+
+    def __init__(self, pred: Predictor, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
+                 Pstar_mm: np.ndarray):
+        self.pred = pred
+        self.uc0_V = float(uc0_V)
+        self.R_mm = R_mm
+        self.Pstar_mm = Pstar_mm
+        self.x_nominal = pred.nominal_state(x0)
+        self.xs = pred.states(x0) if pred.n_models > 1 else None
+        self.weights = pred.input_weights(x0, R_mm) if pred.weighted else None
+        self._G_w = None        # the input-weight block of G: it does not depend on z
+
+    def errors(self, z: np.ndarray, G_out: np.ndarray | None = None,
+               dd_out: np.ndarray | None = None) -> np.ndarray:
+        """E(z), (n_rows,) µm, and optionally G = ∂E/∂z and eq. (7)'s derivatives
+        (:meth:`Predictor.errors`)."""
+        pred = self.pred
+        m, n_p = pred.n_models, pred.n_p
+        if m == 1:
+            # one friction model (the default cost): the whole of E and G in one compiled loop
+            E = np.empty(pred.n_rows)
+            if G_out is not None and dd_out is None:
+                dd_out = np.empty((pred.n_rows, 2))
+            kernels.window_errors(pred.M, pred.fp, self.R_mm, self.uc0_V, z, pred.du_max_V,
+                                  self.x_nominal, self.Pstar_mm, self.weights, E, G_out, dd_out)
+            return E
+        if self.weights is None:
+            return self._model_errors(z, G_out, dd_out)
+        rows = slice(m * n_p, None)
+        E_m = self._model_errors(z, None if G_out is None else G_out[:m * n_p],
+                                 None if dd_out is None else dd_out[:m * n_p])
+        s = self.weights
+        # u_c(k+i) = u_c(k) + Δū Σ_{j<i} z_j, held after n_c (eq. 13)
+        U = np.empty(n_p)
+        U[0] = 0.0
+        U[1:] = np.cumsum(np.concatenate([z, np.zeros(max(0, n_p - 1 - z.shape[0]))])
+                          [:n_p - 1])
+        U = s * (self.uc0_V + pred.du_max_V * U)
+        if G_out is not None:
+            if self._G_w is None:
+                self._G_w = np.tril(np.ones((n_p, z.shape[0])), -1) * (s * pred.du_max_V)[:, None]
+            G_out[rows] = self._G_w
+        if dd_out is not None:
+            dd_out[rows] = 0.0
+        return np.concatenate([E_m, U])
+
+    def _model_errors(self, z, G_out, dd_out) -> np.ndarray:
+        pred = self.pred
+        m, n_p = pred.n_models, pred.n_p
+        du = z * pred.du_max_V
         if m == 1:
             P = np.empty(n_p)
-            kernels.rollout(self.M, self.fp, R_mm, float(uc0_V), du,
-                            self.nominal_state(x0), P, G_out, None, dd_out)
+            kernels.rollout(pred.M, pred.fp, self.R_mm, self.uc0_V, du, self.x_nominal, P,
+                            G_out, None, dd_out)
             if G_out is not None:
-                G_out *= 1e3 * self.du_max_V
-            return (P - Pstar_mm) * 1e3
-        xs = self.states(x0)
+                G_out *= 1e3 * pred.du_max_V
+            return (P - self.Pstar_mm) * 1e3
+        xs = self.xs
         w = 1.0 / np.sqrt(m)
         E = np.empty(m * n_p)
         for i in range(m):
             rows = slice(i * n_p, (i + 1) * n_p)
-            kernels.rollout(self.M, self.fps[i], R_mm, float(uc0_V), du, xs[i], E[rows],
+            kernels.rollout(pred.M, pred.fps[i], self.R_mm, self.uc0_V, du, xs[i], E[rows],
                             None if G_out is None else G_out[rows],
                             None, None if dd_out is None else dd_out[rows])
-            E[rows] = (E[rows] - Pstar_mm) * (1e3 * w)
+            E[rows] = (E[rows] - self.Pstar_mm) * (1e3 * w)
         if G_out is not None:
-            G_out *= 1e3 * self.du_max_V * w
+            G_out *= 1e3 * pred.du_max_V * w
         return E
 
 

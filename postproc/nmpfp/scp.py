@@ -33,7 +33,7 @@ import numpy as np
 from postproc.config import NmpfpConfig
 from postproc.nmpfp import kernels
 from postproc.nmpfp.kernels import tracking_increments  # noqa: F401  (re-exported)
-from postproc.nmpfp.predict import Predictor
+from postproc.nmpfp.predict import Predictor, Window
 
 
 @dataclass
@@ -63,7 +63,7 @@ def best_start(pred: Predictor, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
                Pstar_mm: np.ndarray, z_warm: np.ndarray,
                uc_target_V: np.ndarray | None,
                u_star_V: np.ndarray | None = None,
-               tol_um2: float = 0.0) -> tuple[np.ndarray, float]:
+               tol_um2: float = 0.0, win: Window | None = None) -> tuple[np.ndarray, float]:
     """The start point of lowest true cost: the warm start, the closed-loop inversion
     (:func:`kernels.inverse_candidate`) or a tracking candidate.
 
@@ -71,26 +71,29 @@ def best_start(pred: Predictor, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
     where the drive sticks in the model (eq. 7), u_c inside the static band changes
     nothing, every candidate costs the same, and without the margin the choice would
     fall to rounding noise (it sent u_c to d_s⁻ and back before the first motion),
-    while on a real drive every volt there moves the table by pre-sliding.
+    while on a real drive every volt there moves the table by pre-sliding. ``win``: the
+    window's :meth:`Predictor.window`, built here when None.
     """
+    if win is None:
+        win = pred.window(x0, uc0_V, R_mm, Pstar_mm)
     z = np.clip(z_warm, -1.0, 1.0)
-    E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z)
+    E = win.errors(z)
     J = float(E @ E)
     J_warm = J
     if J_warm <= tol_um2:
         return z, J      # a candidate must beat J_warm - tol_um2 < 0: none can
     for us in (None, u_star_V) if u_star_V is not None else (None,):
         z_i = np.empty(pred.n_c)
-        kernels.inverse_candidate(pred.M, pred.fp, R_mm, uc0_V, pred.nominal_state(x0),
+        kernels.inverse_candidate(pred.M, pred.fp, R_mm, uc0_V, win.x_nominal,
                                   pred.du_max_V, z_i, us)
-        E_i = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z_i)
+        E_i = win.errors(z_i)
         J_i = float(E_i @ E_i)
         if J_i < J and J_i < J_warm - tol_um2:
             z, J = z_i, J_i
     if uc_target_V is not None:
         for target in np.atleast_2d(uc_target_V):
             z_t = tracking_increments(uc0_V, target, pred.du_max_V)
-            E_t = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z_t)
+            E_t = win.errors(z_t)
             J_t = float(E_t @ E_t)
             if J_t < J and J_t < J_warm - tol_um2:
                 z, J = z_t, J_t
@@ -135,16 +138,17 @@ def solve_window(pred: Predictor, qp, cfg: NmpfpConfig, x0: np.ndarray, uc0_V: f
     """
     if hasattr(qp, "reset"):
         qp.reset()       # a back end's warm start (DaqpQP) lives within one window only
+    win = pred.window(x0, uc0_V, R_mm, Pstar_mm)
     z, J = best_start(pred, x0, uc0_V, R_mm, Pstar_mm, z_warm, uc_target_V, u_star_V,
-                      cfg.tolerance_um2)
+                      cfg.tolerance_um2, win)
     J0 = J
     if J <= cfg.tolerance_um2:
         # provably unchanged: the loop and the polish run only while J > tol (most windows
         # of a part, e.g. the shifted previous solution still meets the tolerance)
         return WindowResult(z=z, cost_um2=J, cost0_um2=J0, iterations=0, failed=False)
     dd = np.empty((pred.n_rows, 2))
-    weights = pred.input_weights(x0, R_mm) if pred.weighted else None
-    E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z, G_work, dd)
+    weights = win.weights
+    E = win.errors(z, G_work, dd)
     rho = cfg.trust_radius
     iterations = 0
     failed = False
@@ -175,7 +179,7 @@ def solve_window(pred: Predictor, qp, cfg: NmpfpConfig, x0: np.ndarray, uc0_V: f
         # line search on the true cost along the step: keep the best length
         best_J, best_a, best_pred = np.inf, 0.0, 0.0
         for a in (_ALPHAS_ESCAPE if escape else _ALPHAS):
-            E_a = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z + a * delta)
+            E_a = win.errors(z + a * delta)
             J_a = float(E_a @ E_a)
             if J_a < best_J:
                 E_m = E + a * GD
@@ -185,7 +189,7 @@ def solve_window(pred: Predictor, qp, cfg: NmpfpConfig, x0: np.ndarray, uc0_V: f
         if ratio >= _ETA or (escape and best_J < J - tol):
             z = z + best_a * delta
             J = best_J
-            E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z, G_work, dd)
+            E = win.errors(z, G_work, dd)
             if best_a == 1.0 and ratio > 0.75 and step >= 0.99 * rho:
                 rho = min(2.0, 2.0 * rho)
             elif best_a < 1.0 or escape:
@@ -193,11 +197,11 @@ def solve_window(pred: Predictor, qp, cfg: NmpfpConfig, x0: np.ndarray, uc0_V: f
         else:
             rho = 0.5 * _ALPHAS[-1] * step
     if cfg.polish_iterations > 0 and J > tol:
-        z, J = _polish(pred, cfg.polish_iterations, x0, uc0_V, R_mm, Pstar_mm, z, J, G_work)
+        z, J = _polish(win, cfg.polish_iterations, z, J, G_work)
     return WindowResult(z=z, cost_um2=J, cost0_um2=J0, iterations=iterations, failed=failed)
 
 
-def _polish(pred, maxiter, x0, uc0_V, R_mm, Pstar_mm, z, J, G_work):
+def _polish(win, maxiter, z, J, G_work):
     """A few bound-constrained quasi-Newton (L-BFGS-B) iterations on the true cost.
 
     Its line search on J takes steps of the length BFGS curvature suggests, which can
@@ -207,13 +211,13 @@ def _polish(pred, maxiter, x0, uc0_V, R_mm, Pstar_mm, z, J, G_work):
     import scipy.optimize as so
 
     def fun(zz):
-        E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, zz, G_work)
+        E = win.errors(zz, G_work)
         return float(E @ E), 2.0 * (G_work.T @ E)
 
     res = so.minimize(fun, z, jac=True, method="L-BFGS-B", bounds=_BOUNDS(z.shape[0]),
                       options={"maxiter": maxiter})
     z_new = np.clip(res.x, -1.0, 1.0)
-    E = pred.errors(x0, uc0_V, R_mm, Pstar_mm, z_new)
+    E = win.errors(z_new)
     J_new = float(E @ E)
     return (z_new, J_new) if J_new < J else (z, J)
 
