@@ -19,11 +19,12 @@ table creeps (pre-sliding) and whose integrator drains, far past its break-away.
 chunk's start may instead be planned from plausible drive states: the drive settled on
 the reference with its integrator holding a share h of the friction it held at the stop
 (h = 0: nothing), the cost averaging over them for the first
-``SCENARIO_SPAN_HORIZONS`` horizons. ``("model",)`` is the model's state alone: all
-chunks are first solved in parallel as if each began at rest on the reference; then, in
-order, the model's state at every cut is simulated, and a chunk whose start state is
-not settled (stiction can leave the drive stuck off the reference with the integrator
-holding friction) is solved again from that state. Settled scenarios whose held share
+``SCENARIO_SPAN_HORIZONS`` horizons. ``("model",)`` is the model's state alone: each
+axis' chunks are solved in order (the axes side by side), each from the model's state
+at its cut under the u_c before it, or from rest on the reference where that state is
+settled (stiction can leave the drive stuck off the reference with the integrator
+holding friction); workers the axes leave idle solve later chunks from rest ahead of
+time, kept where their start turns out settled. Settled scenarios whose held share
 is 0 (or Coulomb levels) depend on the reference only: every chunk is solved once, in
 parallel, and the predicted errors take each rest to end in that state too (each chunk
 simulated from it). The chunking and the checks depend on the reference only, so
@@ -450,6 +451,130 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
             and abs(x[2]) <= SETTLED_TOL[2])
 
 
+def _run_independent(tasks: list, executor: cf.Executor | None,
+                     progress: Callable[[int, int], None] | None) -> list[ChunkResult]:
+    """Solve chunks whose start states are all known up front, on ``executor`` (in this
+    process when None); the results in the tasks' order."""
+    if executor is None:
+        results = []
+        for i, t in enumerate(tasks):
+            results.append(_task(t))
+            if progress is not None:
+                progress(i + 1, len(tasks))
+        return results
+    # the longest chunks first, so that no long one is left to run alone at the end; the
+    # results go back in the tasks' order (nothing depends on the workers)
+    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][2].shape[0])
+    futures = [None] * len(tasks)
+    try:
+        for i in order:
+            futures[i] = executor.submit(_task, tasks[i])
+        for i, _ in enumerate(cf.as_completed(futures)):
+            if progress is not None:
+                progress(i + 1, len(tasks))
+        return [f.result() for f in futures]
+    except BaseException:
+        for f in futures:
+            if f is not None:
+                f.cancel()
+        raise
+
+
+def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, executor,
+                jobs: int, progress) -> tuple[list[ChunkResult], int]:
+    """Solve every axis' chunks in order, each from the actual state the u_c before it
+    leaves at its start; the results in the tasks' order, and how many chunks started
+    from a state other than rest.
+
+    A chunk's start state needs only its own axis' u_c before it, so the axes' chains
+    run side by side, one chunk in flight each. With ``nmpfp.start_scenarios: [model]`` a
+    chunk whose model state turns out settled is the chunk solved from rest: when the
+    chains leave workers idle (fewer chains than ``jobs``), such from-rest solves of later
+    chunks are started ahead and used if their start turns out settled. Which solve a
+    chunk gets depends on the states only, so the results do not depend on the workers.
+    """
+    scen = cfg.start_scenarios
+    n_ax = len(models)
+    results: list[ChunkResult | None] = [None] * len(tasks)
+    u_c = np.zeros((R.shape[0], n_ax))
+    chains = [[i for i, t in enumerate(tasks) if t[4] == j] for j in range(n_ax)]
+    head = [0] * n_ax           # each chain's next chunk
+    resolved = 0
+    done = 0
+
+    def decide(i: int) -> tuple | None:
+        """The task chunk i is solved by, or None if it is the one from rest."""
+        m, _, _, _, j, s, _, _, _ = tasks[i]
+        if s == 0:
+            return tasks[i]
+        x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j])
+        if scen != ("model",):
+            x = start_scenarios(x, R[:, j], s, m, cfg,
+                                held if cfg.start_held == "stop" else None)
+        elif all(_settled(xi, R[s, j]) for xi in x):
+            return None
+        return tasks[i][:7] + (x,) + tasks[i][8:]
+
+    def finish(i: int, r: ChunkResult) -> None:
+        nonlocal done
+        results[i] = r
+        u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
+        done += 1
+        if progress is not None:
+            progress(done, len(tasks))
+
+    if executor is None:
+        for j in range(n_ax):
+            for i in chains[j]:
+                t = decide(i)
+                resolved += t is not None and tasks[i][5] > 0
+                finish(i, _task(tasks[i] if t is None else t))
+        return results, resolved
+
+    inflight: dict[cf.Future, int] = {}       # each chain's chunk being solved -> task index
+    early: dict[int, cf.Future] = {}          # task index -> its from-rest solve, started early
+    try:
+        while done < len(tasks):
+            running = {tasks[i][4] for i in inflight.values()}
+            for j in range(n_ax):
+                if head[j] == len(chains[j]) or j in running:
+                    continue
+                i = chains[j][head[j]]
+                t = decide(i)
+                f = early.pop(i, None)
+                if t is not None:
+                    resolved += tasks[i][5] > 0
+                    if f is not None:
+                        f.cancel()          # its start was not settled after all
+                    f = executor.submit(_task, t)
+                elif f is None:
+                    f = executor.submit(_task, tasks[i])
+                inflight[f] = i
+            if scen == ("model",):
+                # workers the chains leave idle solve later chunks from rest, nearest first
+                busy = len(inflight) + sum(not f.done() for f in early.values())
+                if busy < jobs:
+                    later = sorted((k - head[j], i) for j in range(n_ax)
+                                   for k, i in enumerate(chains[j])
+                                   if k > head[j] and i not in early)
+                    for _, i in later[:jobs - busy]:
+                        early[i] = executor.submit(_task, tasks[i])
+            waiting = list(inflight) + [f for f in early.values() if not f.done()]
+            finished, _ = cf.wait(waiting, return_when=cf.FIRST_COMPLETED)
+            for f in finished:
+                i = inflight.pop(f, None)
+                if i is not None:
+                    finish(i, f.result())
+                    head[tasks[i][4]] += 1
+    except BaseException:
+        for f in list(inflight) + list(early.values()):
+            f.cancel()
+        raise
+    for f in early.values():
+        f.cancel()
+    return results, resolved
+
+
 def compensate(reference: Reference, machine: Machine, *,
                executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
@@ -525,78 +650,26 @@ def compensate(reference: Reference, machine: Machine, *,
                           None if target_offset_mm is None
                           else np.asarray(target_offset_mm, dtype=float)[s:e, j].copy()))
     t0 = time.perf_counter()
-    results: list[ChunkResult] = []
     own = None
     if executor is None and jobs > 1:
         own = executor = cf.ProcessPoolExecutor(max_workers=jobs)
     try:
-        if executor is None:
-            for i, t in enumerate(tasks):
-                results.append(_task(t))
-                if progress is not None:
-                    progress(i + 1, len(tasks))
+        if ahead:
+            results = _run_independent(tasks, executor, progress)
+            resolved = 0
         else:
-            # the longest chunks first, so that no long one is left to run alone at the end;
-            # the results go back in the tasks' order (nothing depends on the workers)
-            order = sorted(range(len(tasks)), key=lambda i: -tasks[i][2].shape[0])
-            futures = [None] * len(tasks)
-            for i in order:
-                futures[i] = executor.submit(_task, tasks[i])
-            for i, f in enumerate(cf.as_completed(futures)):
-                if progress is not None:
-                    progress(i + 1, len(tasks))
-            results = [f.result() for f in futures]
-        # chunks were solved as if each began at rest (or from the settled scenarios); where
-        # the model's state at a cut (known only now) matters, solve that chunk again from
-        # it, in order: when it is not settled, or always when it is one of the scenarios
-        u_c = np.zeros((n, 3))
-        for r in results:
-            u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
-        resolved = [0] * len(models)
-        stop = threading.Event()
-
-        def resolve_axis(j: int) -> None:
-            # one axis' chain, in order: each chunk's start needs the u_c before it; the
-            # axes' chains share nothing (their own column of u_c), so they run side by side
-            for i, t in enumerate(tasks):
-                m, _, _, _, ja, s, _, _, _ = t
-                if ja != j or s == 0 or ahead:
-                    continue
-                if stop.is_set():           # another chain failed, or an interrupt
-                    return
-                x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s,
-                                       None if x0 is None else x0[j])
-                if scen != ("model",):
-                    x = start_scenarios(x, R[:, j], s, m, cfg,
-                                        held if cfg.start_held == "stop" else None)
-                elif all(_settled(xi, R[s, j]) for xi in x):
-                    continue
-                t2 = t[:7] + (x,) + t[8:]
-                r = _task(t2) if executor is None else executor.submit(_task, t2).result()
-                results[i] = r
-                u_c[s:s + r.u_c_V.shape[0], j] = r.u_c_V
-                resolved[j] += 1
-
-        if executor is None:
-            for j in range(len(models)):
-                resolve_axis(j)
-        else:
-            with cf.ThreadPoolExecutor(max_workers=len(models)) as chains:
-                try:
-                    for c in [chains.submit(resolve_axis, j) for j in range(len(models))]:
-                        c.result()
-                except BaseException:
-                    stop.set()              # the chains end after their chunk in flight
-                    raise
-        resolved = sum(resolved)
+            results, resolved = _run_chains(tasks, models, cfg, R, x0, executor, jobs,
+                                            progress)
     finally:
         if own is not None:
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved
             own.shutdown(cancel_futures=True)
+    u_c = np.zeros((n, 3))
+    for r in results:
+        u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
     wall = time.perf_counter() - t0
     # what is left of the chunks is their statistics: their u_c is in u_c, and their
     # references are R's (an hour at 1 kHz: 0.17 GB less during the simulations below)
-    futures = f = None
     results = [replace(r, u_c_V=np.empty(0)) for r in results]
     tasks = [t[:2] + (None,) + t[3:8] + (None,) for t in tasks]
     err_none = np.empty((n, 3))
