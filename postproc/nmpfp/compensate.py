@@ -321,35 +321,54 @@ def _task(args) -> ChunkResult:
 SETTLED_TOL = (1e-6, 1e-6, 1e-6)
 
 
-def _last_move(R_mm: np.ndarray, s: int) -> int | None:
-    """k of the axis' last motion before sample ``s`` (R(k+1) ≠ R(k), k + 1 < s); None if none."""
-    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
-    return int(moved[-1]) if moved.size else None
+def _last_move(R_mm: np.ndarray, s: int, lo: int = 0) -> int | None:
+    """k of the axis' last motion before sample ``s`` (R(k+1) ≠ R(k), k + 1 < s); None if none.
+    ``lo``: look from there first (the whole of R[:s] only if R[lo:s] is still)."""
+    moved = np.flatnonzero(np.diff(R_mm[lo:s]) != 0.0)
+    if moved.size:
+        return int(moved[-1]) + lo
+    return _last_move(R_mm, s) if lo > 0 else None
 
 
 def _start_state(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray, s: int,
-                 x0: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+                 x0: np.ndarray | None = None,
+                 since: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, float]:
     """The actual state [P, ω, q(s-1), R(s-1)] at sample s under u_c (whole-run simulation
     from ``x0``, at rest on R(0) by default), and the friction d (V) the drive held when it
-    stuck after the axis' last motion before s (eq. 7's stick: the applied u_a, u_c included)."""
-    r = simulate_axis(model, R_mm[:s + 1], u_c_V[:s + 1], x0=x0)
-    last = _last_move(R_mm, s)
+    stuck after the axis' last motion before s (eq. 7's stick: the applied u_a, u_c included).
+
+    ``since`` = (s0, x(s0)), this function's state at an earlier sample s0 under the same
+    u_c: the simulation continues from there, the same steps on the same numbers (a chain
+    of chunks would otherwise simulate from sample 0 at every cut). Used only where the
+    last motion before s is after s0 and the model has no pre-sliding state.
+    """
+    last = _last_move(R_mm, s, 0 if since is None else since[0])
     stop = last + 1 if last is not None else 0
-    stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop:s]) <= model.friction.omega_zero_rad_s)
-    held = float(r.friction_V[stop + stuck[0]]) if stuck.size else float(r.friction_V[s - 1])
-    x = [r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]]
+    off = 0
+    if since is not None and since[1].shape[0] == 4 and last is not None and last >= since[0] \
+            and model.friction.presliding_um == 0.0:
+        off = since[0]
+        x0 = since[1]
+    r = simulate_axis(model, R_mm[off:s + 1], u_c_V[off:s + 1], x0=x0)
+    e = s - off                                # sample s in r; the stop is stop - off
+    stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop - off:e]) <= model.friction.omega_zero_rad_s)
+    held = float(r.friction_V[stop - off + stuck[0]]) if stuck.size else float(r.friction_V[e - 1])
+    x = [r.position_mm[e], r.omega_rad_s[e], r.q_V[e - 1], R_mm[s - 1]]
     if r.bristle_mm is not None:
-        x.append(r.bristle_mm[s - 1])          # pre-sliding: the bristle z(s)
+        x.append(r.bristle_mm[e - 1])          # pre-sliding: the bristle z(s)
     return np.array(x), held
 
 
 def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
-                 s: int, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 s: int, x0: np.ndarray | None = None,
+                 since: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_start_state` of every friction model of the cost
     (:func:`postproc.nmpfp.predict.cost_models`), (m, 4) (or (m, 5) with pre-sliding) and
-    (m,); ``x0``: (m, 4) states at sample 0, at rest by default."""
+    (m,); ``x0``: (m, 4) states at sample 0, at rest by default; ``since``: (s0, this
+    function's states at s0), to continue from."""
     rows = cost_models(model, cfg, rest=True)[0]
-    out = [_start_state(mi, R_mm, u_c_V, s, None if x0 is None else x0[i])
+    out = [_start_state(mi, R_mm, u_c_V, s, None if x0 is None else x0[i],
+                        None if since is None else (since[0], since[1][i]))
            for i, mi in enumerate(rows)]
     width = max(o[0].shape[0] for o in out)
     x = np.zeros((len(out), width))          # a rigid row of a pre-sliding cost: z unused
@@ -499,6 +518,7 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
     u_c = np.zeros((R.shape[0], n_ax))
     chains = [[i for i, t in enumerate(tasks) if t[4] == j] for j in range(n_ax)]
     head = [0] * n_ax           # each chain's next chunk
+    since: list[tuple[int, np.ndarray] | None] = [None] * n_ax   # the last cut's states
     resolved = 0
     done = 0
 
@@ -507,7 +527,9 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
         m, _, _, _, j, s, _, _, _ = tasks[i]
         if s == 0:
             return tasks[i]
-        x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j])
+        x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j],
+                               since[j])
+        since[j] = (s, x)
         if scen != ("model",):
             x = start_scenarios(x, R[:, j], s, m, cfg,
                                 held if cfg.start_held == "stop" else None)

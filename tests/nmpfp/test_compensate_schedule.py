@@ -97,3 +97,30 @@ def test_a_failing_chunk_stops_the_chains(monkeypatch):
     # X's chain ends at the failing chunk: the next is never solved from its actual state
     # (only, perhaps, from rest ahead of time)
     assert (cuts[2], False) not in seen
+
+
+def test_a_chain_continues_the_state_simulation_from_the_last_cut(monkeypatch):
+    """The state at each cut, simulated on from the previous cut's, is the whole-run
+    simulation's to the bit, and costs only the samples in between."""
+    from postproc.drive.model import machine_models
+
+    ref = _starts_after_rests()
+    R = ref.position_mm[:, 0]
+    cuts = [s for s, _ in split_at_rests(R, MACHINE.nmpfp)][1:]
+    model = machine_models(MACHINE)[0]
+    u_c = np.zeros(R.shape[0])
+    for s, e in split_at_rests(R, MACHINE.nmpfp):
+        u_c[s:e] = comp_mod.solve_chunk(model, MACHINE.nmpfp, R[s:e].copy(), "daqp").u_c_V
+    lengths, real = [], comp_mod.simulate_axis
+    monkeypatch.setattr(comp_mod, "simulate_axis",
+                        lambda m, R_mm, *a, **k: (lengths.append(R_mm.shape[0]),
+                                                  real(m, R_mm, *a, **k))[1])
+    since = None
+    for s in cuts:
+        full = comp_mod._rest_states(model, MACHINE.nmpfp, R, u_c, s)
+        lengths.clear()
+        inc = comp_mod._rest_states(model, MACHINE.nmpfp, R, u_c, s, since=since)
+        np.testing.assert_array_equal(inc[0], full[0])
+        np.testing.assert_array_equal(inc[1], full[1])
+        assert lengths == [s + 1 - (0 if since is None else since[0])]
+        since = (s, inc[0])
