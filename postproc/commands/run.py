@@ -101,17 +101,19 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         show = Progress("NMPFP", quiet)
         baseline = None
 
-        def progress(done: int, total: int) -> None:
-            # once NMPFP's chunks are all queued (the first one is back), queue the spread's
-            # runs without u_c behind them: they fill the workers the last chunks leave idle
+        def idle() -> None:
+            # the optimiser leaves a worker idle: queue the spread's runs without u_c there
             nonlocal baseline
+            baseline = spread_baseline(reference, machine, executor)
+
+        def progress(done: int, total: int) -> None:
             show(done, total)
-            if baseline is None and executor is not None:
-                baseline = spread_baseline(reference, machine, executor)
+            if done == 1 and executor is not None:
                 # the workers are started and busy: import the report's modules meanwhile
                 preload()
 
-        comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress)
+        comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress,
+                          on_idle=idle)
     t_nmpfp = time.perf_counter() - t0 - t_plan
     spread = machine_spread(comp, machine, executor, baseline)
     report = replace(job_report(comp, machine, program_path, spread),

@@ -471,9 +471,11 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
 
 
 def _run_independent(tasks: list, executor: cf.Executor | None,
-                     progress: Callable[[int, int], None] | None) -> list[ChunkResult]:
+                     progress: Callable[[int, int], None] | None,
+                     on_idle: Callable[[], None] | None = None) -> list[ChunkResult]:
     """Solve chunks whose start states are all known up front, on ``executor`` (in this
-    process when None); the results in the tasks' order."""
+    process when None); the results in the tasks' order. ``on_idle`` is called once all
+    are queued."""
     if executor is None:
         results = []
         for i, t in enumerate(tasks):
@@ -488,6 +490,8 @@ def _run_independent(tasks: list, executor: cf.Executor | None,
     try:
         for i in order:
             futures[i] = executor.submit(_task, tasks[i])
+        if on_idle is not None:
+            on_idle()
         for i, _ in enumerate(cf.as_completed(futures)):
             if progress is not None:
                 progress(i + 1, len(tasks))
@@ -500,7 +504,7 @@ def _run_independent(tasks: list, executor: cf.Executor | None,
 
 
 def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, executor,
-                jobs: int, progress) -> tuple[list[ChunkResult], int]:
+                jobs: int, progress, on_idle=None) -> tuple[list[ChunkResult], int]:
     """Solve every axis' chunks in order, each from the actual state the u_c before it
     leaves at its start; the results in the tasks' order, and how many chunks started
     from a state other than rest.
@@ -511,6 +515,7 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
     chains leave workers idle (fewer chains than ``jobs``), such from-rest solves of later
     chunks are started ahead and used if their start turns out settled. Which solve a
     chunk gets depends on the states only, so the results do not depend on the workers.
+    ``on_idle`` is called once, the first time a worker has nothing of the optimiser's to do.
     """
     scen = cfg.start_scenarios
     n_ax = len(models)
@@ -579,8 +584,15 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
                     later = sorted((k - head[j], i) for j in range(n_ax)
                                    for k, i in enumerate(chains[j])
                                    if k > head[j] and i not in early)
-                    for _, i in later[:jobs - busy]:
+                    ahead = later[:jobs - busy]
+                    for _, i in ahead:
                         early[i] = executor.submit(_task, tasks[i])
+                    busy += len(ahead)
+            else:
+                busy = len(inflight)
+            if busy < jobs and on_idle is not None:
+                on_idle()
+                on_idle = None
             waiting = list(inflight) + [f for f in early.values() if not f.done()]
             finished, _ = cf.wait(waiting, return_when=cf.FIRST_COMPLETED)
             for f in finished:
@@ -600,6 +612,7 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
 def compensate(reference: Reference, machine: Machine, *,
                executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
+               on_idle: Callable[[], None] | None = None,
                x0: np.ndarray | None = None,
                target_offset_mm: np.ndarray | None = None) -> Compensation:
     """NMPFP friction pre-compensation of a whole reference, eqs. (11)-(18).
@@ -622,6 +635,9 @@ def compensate(reference: Reference, machine: Machine, *,
         reference, slow).
     progress : callable(done, total), optional
         Called as tasks complete.
+    on_idle : callable(), optional
+        Called once, when the optimiser first leaves one of the executor's workers idle
+        (e.g. to queue other work there); never without an executor.
     x0 : (3, m, 4) ndarray or a sequence of 3 (m, 4 or 5) arrays, optional
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
@@ -677,11 +693,11 @@ def compensate(reference: Reference, machine: Machine, *,
         own = executor = cf.ProcessPoolExecutor(max_workers=jobs)
     try:
         if ahead:
-            results = _run_independent(tasks, executor, progress)
+            results = _run_independent(tasks, executor, progress, on_idle)
             resolved = 0
         else:
             results, resolved = _run_chains(tasks, models, cfg, R, x0, executor, jobs,
-                                            progress)
+                                            progress, on_idle)
     finally:
         if own is not None:
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved

@@ -124,3 +124,14 @@ def test_a_chain_continues_the_state_simulation_from_the_last_cut(monkeypatch):
         np.testing.assert_array_equal(inc[1], full[1])
         assert lengths == [s + 1 - (0 if since is None else since[0])]
         since = (s, inc[0])
+
+
+def test_on_idle_is_called_once_when_a_worker_has_nothing_to_do():
+    ref = _starts_after_rests(2)
+    seen = []
+    compensate(ref, MACHINE, on_idle=lambda: seen.append("sequential"))
+    assert seen == []                           # in this process: no workers to fill
+    with cf.ThreadPoolExecutor(max_workers=8) as ex:
+        # three chains and one later chunk from rest leave most of 8 workers idle
+        compensate(ref, MACHINE, executor=ex, jobs=8, on_idle=lambda: seen.append("pool"))
+    assert seen == ["pool"]
