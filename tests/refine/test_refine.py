@@ -309,6 +309,14 @@ def test_cli_refines_next_to_the_program_and_reports(tmp_path, root, mill, job, 
     err = capsys.readouterr().err
     assert "part.refine.npz: refine history: the table it was written with is not" in err, err
     assert (tmp_path / "part.npz").stat().st_mtime_ns == before
+    # found by default next to the program but of another table: said, and started over
+    assert main(["refine", str(prog), "--machine", machine, "--log",
+                 str(tmp_path / "run1.csv"), "--table", str(tmp_path / "main.npz"),
+                 "--writers", "csv,npz", "--no-plot", "--jobs", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "part.refine.npz is not the history of the table played" in err, err
+    info = json.loads((tmp_path / "part.report.json").read_text())["solver"]["refine"]
+    assert info["iteration"] == 1 and info["history"] is None
 
 
 def test_cli_bad_logs_exit_2_and_write_nothing(tmp_path, root, mill, job, capsys):
