@@ -127,17 +127,19 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         show = Progress("NMPFP", quiet)
         baseline = None
 
-        def progress(done: int, total: int) -> None:
-            # once NMPFP's chunks are all queued (the first one is back), queue the spread's
-            # runs without u_c behind them: they fill the workers the last chunks leave idle
+        def idle() -> None:
+            # the optimiser leaves a worker idle: queue the spread's runs without u_c there
             nonlocal baseline
+            baseline = spread_baseline(reference, machine, executor)
+
+        def progress(done: int, total: int) -> None:
             show(done, total)
-            if baseline is None and executor is not None:
-                baseline = spread_baseline(reference, machine, executor)
+            if done == 1 and executor is not None:
                 # the workers are started and busy: import the report's modules meanwhile
                 preload()
 
-        comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress)
+        comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress,
+                          on_idle=idle)
     t_nmpfp = time.perf_counter() - t0 - t_plan
     spread = machine_spread(comp, machine, executor, baseline)
     report = replace(job_report(comp, machine, program_path, spread),
@@ -151,12 +153,14 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
 
 
 def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path, report, *,
-                      inputs: list, no_plot: bool, quiet: bool, t0: float) -> str:
+                      inputs: list, no_plot: bool, quiet: bool, t0: float,
+                      extra: tuple = ()) -> str:
     """Write the writers' files, the report and its figure as one set; the summary text.
 
     The one way the main job and ``refine`` write their outputs (``outputs.write_outputs``
     with the report's producer); ``t0`` is the command's start (``time.perf_counter()``)
-    for the total time in the summary; ``inputs`` are refused as output paths.
+    for the total time in the summary; ``inputs`` are refused as output paths; ``extra``
+    further producers of the same set (refine's history).
     """
     from dataclasses import replace
 
@@ -173,7 +177,8 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
 
     written = write_outputs(comp, machine, writers, out_dir, stem, program_path,
                             extra=[report_producer(report, f"{stem}.report",
-                                                   None if no_plot else figure)],
+                                                   None if no_plot else figure),
+                                   *extra],
                             inputs=inputs)
     if quiet:
         return ""

@@ -19,11 +19,12 @@ table creeps (pre-sliding) and whose integrator drains, far past its break-away.
 chunk's start may instead be planned from plausible drive states: the drive settled on
 the reference with its integrator holding a share h of the friction it held at the stop
 (h = 0: nothing), the cost averaging over them for the first
-``SCENARIO_SPAN_HORIZONS`` horizons. ``("model",)`` is the model's state alone: all
-chunks are first solved in parallel as if each began at rest on the reference; then, in
-order, the model's state at every cut is simulated, and a chunk whose start state is
-not settled (stiction can leave the drive stuck off the reference with the integrator
-holding friction) is solved again from that state. Settled scenarios whose held share
+``SCENARIO_SPAN_HORIZONS`` horizons. ``("model",)`` is the model's state alone: each
+axis' chunks are solved in order (the axes side by side), each from the model's state
+at its cut under the u_c before it, or from rest on the reference where that state is
+settled (stiction can leave the drive stuck off the reference with the integrator
+holding friction); workers the axes leave idle solve later chunks from rest ahead of
+time, kept where their start turns out settled. Settled scenarios whose held share
 is 0 (or Coulomb levels) depend on the reference only: every chunk is solved once, in
 parallel, and the predicted errors take each rest to end in that state too (each chunk
 simulated from it). The chunking and the checks depend on the reference only, so
@@ -320,35 +321,54 @@ def _task(args) -> ChunkResult:
 SETTLED_TOL = (1e-6, 1e-6, 1e-6)
 
 
-def _last_move(R_mm: np.ndarray, s: int) -> int | None:
-    """k of the axis' last motion before sample ``s`` (R(k+1) ≠ R(k), k + 1 < s); None if none."""
-    moved = np.flatnonzero(np.diff(R_mm[:s]) != 0.0)
-    return int(moved[-1]) if moved.size else None
+def _last_move(R_mm: np.ndarray, s: int, lo: int = 0) -> int | None:
+    """k of the axis' last motion before sample ``s`` (R(k+1) ≠ R(k), k + 1 < s); None if none.
+    ``lo``: look from there first (the whole of R[:s] only if R[lo:s] is still)."""
+    moved = np.flatnonzero(np.diff(R_mm[lo:s]) != 0.0)
+    if moved.size:
+        return int(moved[-1]) + lo
+    return _last_move(R_mm, s) if lo > 0 else None
 
 
 def _start_state(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray, s: int,
-                 x0: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+                 x0: np.ndarray | None = None,
+                 since: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, float]:
     """The actual state [P, ω, q(s-1), R(s-1)] at sample s under u_c (whole-run simulation
     from ``x0``, at rest on R(0) by default), and the friction d (V) the drive held when it
-    stuck after the axis' last motion before s (eq. 7's stick: the applied u_a, u_c included)."""
-    r = simulate_axis(model, R_mm[:s + 1], u_c_V[:s + 1], x0=x0)
-    last = _last_move(R_mm, s)
+    stuck after the axis' last motion before s (eq. 7's stick: the applied u_a, u_c included).
+
+    ``since`` = (s0, x(s0)), this function's state at an earlier sample s0 under the same
+    u_c: the simulation continues from there, the same steps on the same numbers (a chain
+    of chunks would otherwise simulate from sample 0 at every cut). Used only where the
+    last motion before s is after s0 and the model has no pre-sliding state.
+    """
+    last = _last_move(R_mm, s, 0 if since is None else since[0])
     stop = last + 1 if last is not None else 0
-    stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop:s]) <= model.friction.omega_zero_rad_s)
-    held = float(r.friction_V[stop + stuck[0]]) if stuck.size else float(r.friction_V[s - 1])
-    x = [r.position_mm[s], r.omega_rad_s[s], r.q_V[s - 1], R_mm[s - 1]]
+    off = 0
+    if since is not None and since[1].shape[0] == 4 and last is not None and last >= since[0] \
+            and model.friction.presliding_um == 0.0:
+        off = since[0]
+        x0 = since[1]
+    r = simulate_axis(model, R_mm[off:s + 1], u_c_V[off:s + 1], x0=x0)
+    e = s - off                                # sample s in r; the stop is stop - off
+    stuck = np.flatnonzero(np.abs(r.omega_rad_s[stop - off:e]) <= model.friction.omega_zero_rad_s)
+    held = float(r.friction_V[stop - off + stuck[0]]) if stuck.size else float(r.friction_V[e - 1])
+    x = [r.position_mm[e], r.omega_rad_s[e], r.q_V[e - 1], R_mm[s - 1]]
     if r.bristle_mm is not None:
-        x.append(r.bristle_mm[s - 1])          # pre-sliding: the bristle z(s)
+        x.append(r.bristle_mm[e - 1])          # pre-sliding: the bristle z(s)
     return np.array(x), held
 
 
 def _rest_states(model: AxisModel, cfg: NmpfpConfig, R_mm: np.ndarray, u_c_V: np.ndarray,
-                 s: int, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 s: int, x0: np.ndarray | None = None,
+                 since: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_start_state` of every friction model of the cost
     (:func:`postproc.nmpfp.predict.cost_models`), (m, 4) (or (m, 5) with pre-sliding) and
-    (m,); ``x0``: (m, 4) states at sample 0, at rest by default."""
+    (m,); ``x0``: (m, 4) states at sample 0, at rest by default; ``since``: (s0, this
+    function's states at s0), to continue from."""
     rows = cost_models(model, cfg, rest=True)[0]
-    out = [_start_state(mi, R_mm, u_c_V, s, None if x0 is None else x0[i])
+    out = [_start_state(mi, R_mm, u_c_V, s, None if x0 is None else x0[i],
+                        None if since is None else (since[0], since[1][i]))
            for i, mi in enumerate(rows)]
     width = max(o[0].shape[0] for o in out)
     x = np.zeros((len(out), width))          # a rigid row of a pre-sliding cost: z unused
@@ -450,9 +470,177 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
             and abs(x[2]) <= SETTLED_TOL[2])
 
 
+def _run_independent(tasks: list, executor: cf.Executor | None,
+                     progress: Callable[[int, int], None] | None,
+                     on_idle: Callable[[], None] | None = None,
+                     axis_done: Callable[[int, np.ndarray], None] | None = None,
+                     n: int = 0) -> list[ChunkResult]:
+    """Solve chunks whose start states are all known up front, on ``executor`` (in this
+    process when None); the results in the tasks' order. ``on_idle`` is called once all
+    are queued, ``axis_done(j, u_c)`` once all of axis j's chunks are solved, with its
+    (n,) u_c."""
+    left: dict[int, int] = {}
+    for t in tasks:
+        left[t[4]] = left.get(t[4], 0) + 1
+    column: dict[int, np.ndarray] = {}
+
+    def one_done(j: int, r: ChunkResult) -> None:
+        if axis_done is None:
+            return
+        c = column.setdefault(j, np.zeros(n))
+        c[r.start:r.start + r.u_c_V.shape[0]] = r.u_c_V
+        left[j] -= 1
+        if left[j] == 0:
+            axis_done(j, column.pop(j))
+
+    if executor is None:
+        results = []
+        for i, t in enumerate(tasks):
+            results.append(_task(t))
+            if progress is not None:
+                progress(i + 1, len(tasks))
+            one_done(t[4], results[-1])
+        return results
+    # the longest chunks first, so that no long one is left to run alone at the end; the
+    # results go back in the tasks' order (nothing depends on the workers)
+    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][2].shape[0])
+    futures = [None] * len(tasks)
+    try:
+        for i in order:
+            futures[i] = executor.submit(_task, tasks[i])
+        if on_idle is not None:
+            on_idle()
+        index = {f: i for i, f in enumerate(futures)}
+        for k, f in enumerate(cf.as_completed(futures)):
+            if progress is not None:
+                progress(k + 1, len(tasks))
+            one_done(tasks[index[f]][4], f.result())    # a failed chunk raises here
+        return [f.result() for f in futures]
+    except BaseException:
+        for f in futures:
+            if f is not None:
+                f.cancel()
+        raise
+
+
+def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, executor,
+                jobs: int, progress, on_idle=None, axis_done=None
+                ) -> tuple[list[ChunkResult], int]:
+    """Solve every axis' chunks in order, each from the actual state the u_c before it
+    leaves at its start; the results in the tasks' order, and how many chunks started
+    from a state other than rest.
+
+    A chunk's start state needs only its own axis' u_c before it, so the axes' chains
+    run side by side, one chunk in flight each. With ``nmpfp.start_scenarios: [model]`` a
+    chunk whose model state turns out settled is the chunk solved from rest: when the
+    chains leave workers idle (fewer chains than ``jobs``), such from-rest solves of later
+    chunks are started ahead and used if their start turns out settled. Which solve a
+    chunk gets depends on the states only, so the results do not depend on the workers.
+    ``on_idle`` is called once, the first time a worker has nothing of the optimiser's to do;
+    ``axis_done(j, u_c)`` once axis j's chain is solved, with its (N,) u_c.
+    """
+    scen = cfg.start_scenarios
+    n_ax = len(models)
+    results: list[ChunkResult | None] = [None] * len(tasks)
+    u_c = np.zeros((R.shape[0], n_ax))
+    chains = [[i for i, t in enumerate(tasks) if t[4] == j] for j in range(n_ax)]
+    head = [0] * n_ax           # each chain's next chunk
+    since: list[tuple[int, np.ndarray] | None] = [None] * n_ax   # the last cut's states
+    resolved = 0
+    done = 0
+
+    def decide(i: int) -> tuple | None:
+        """The task chunk i is solved by, or None if it is the one from rest."""
+        m, _, _, _, j, s, _, _, _ = tasks[i]
+        if s == 0:
+            return tasks[i]
+        x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s, None if x0 is None else x0[j],
+                               since[j])
+        since[j] = (s, x)
+        if scen != ("model",):
+            x = start_scenarios(x, R[:, j], s, m, cfg,
+                                held if cfg.start_held == "stop" else None)
+        elif all(_settled(xi, R[s, j]) for xi in x):
+            return None
+        return tasks[i][:7] + (x,) + tasks[i][8:]
+
+    def finish(i: int, r: ChunkResult) -> None:
+        nonlocal done
+        results[i] = r
+        u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
+        done += 1
+        if progress is not None:
+            progress(done, len(tasks))
+
+    if executor is None:
+        for j in range(n_ax):
+            for i in chains[j]:
+                t = decide(i)
+                resolved += t is not None and tasks[i][5] > 0
+                finish(i, _task(tasks[i] if t is None else t))
+            if axis_done is not None:
+                axis_done(j, u_c[:, j].copy())
+        return results, resolved
+
+    inflight: dict[cf.Future, int] = {}       # each chain's chunk being solved -> task index
+    early: dict[int, cf.Future] = {}          # task index -> its from-rest solve, started early
+    try:
+        while done < len(tasks):
+            running = {tasks[i][4] for i in inflight.values()}
+            for j in range(n_ax):
+                if head[j] == len(chains[j]) or j in running:
+                    continue
+                i = chains[j][head[j]]
+                t = decide(i)
+                f = early.pop(i, None)
+                if t is not None:
+                    resolved += tasks[i][5] > 0
+                    if f is not None:
+                        f.cancel()          # its start was not settled after all
+                    f = executor.submit(_task, t)
+                elif f is None:
+                    f = executor.submit(_task, tasks[i])
+                inflight[f] = i
+            if scen == ("model",):
+                # workers the chains leave idle solve later chunks from rest, nearest first
+                busy = len(inflight) + sum(not f.done() for f in early.values())
+                if busy < jobs:
+                    later = sorted((k - head[j], i) for j in range(n_ax)
+                                   for k, i in enumerate(chains[j])
+                                   if k > head[j] and i not in early)
+                    ahead = later[:jobs - busy]
+                    for _, i in ahead:
+                        early[i] = executor.submit(_task, tasks[i])
+                    busy += len(ahead)
+            else:
+                busy = len(inflight)
+            if busy < jobs and on_idle is not None:
+                on_idle()
+                on_idle = None
+            waiting = list(inflight) + [f for f in early.values() if not f.done()]
+            finished, _ = cf.wait(waiting, return_when=cf.FIRST_COMPLETED)
+            for f in finished:
+                i = inflight.pop(f, None)
+                if i is not None:
+                    finish(i, f.result())
+                    j = tasks[i][4]
+                    head[j] += 1
+                    if head[j] == len(chains[j]) and axis_done is not None:
+                        axis_done(j, u_c[:, j].copy())
+    except BaseException:
+        for f in list(inflight) + list(early.values()):
+            f.cancel()
+        raise
+    for f in early.values():
+        f.cancel()
+    return results, resolved
+
+
 def compensate(reference: Reference, machine: Machine, *,
                executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
+               on_idle: Callable[[], None] | None = None,
+               on_axis: Callable[[int, np.ndarray], None] | None = None,
                x0: np.ndarray | None = None,
                target_offset_mm: np.ndarray | None = None) -> Compensation:
     """NMPFP friction pre-compensation of a whole reference, eqs. (11)-(18).
@@ -475,6 +663,12 @@ def compensate(reference: Reference, machine: Machine, *,
         reference, slow).
     progress : callable(done, total), optional
         Called as tasks complete.
+    on_idle : callable(), optional
+        Called once, when the optimiser first leaves one of the executor's workers idle
+        (e.g. to queue other work there); never without an executor.
+    on_axis : callable(j, u_c), optional
+        Called once per axis as soon as its u_c (N,) V is final, before the other axes'
+        (e.g. to start that axis' simulations); the same values as the result's column.
     x0 : (3, m, 4) ndarray or a sequence of 3 (m, 4 or 5) arrays, optional
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
@@ -525,78 +719,26 @@ def compensate(reference: Reference, machine: Machine, *,
                           None if target_offset_mm is None
                           else np.asarray(target_offset_mm, dtype=float)[s:e, j].copy()))
     t0 = time.perf_counter()
-    results: list[ChunkResult] = []
     own = None
     if executor is None and jobs > 1:
         own = executor = cf.ProcessPoolExecutor(max_workers=jobs)
     try:
-        if executor is None:
-            for i, t in enumerate(tasks):
-                results.append(_task(t))
-                if progress is not None:
-                    progress(i + 1, len(tasks))
+        if ahead:
+            results = _run_independent(tasks, executor, progress, on_idle, on_axis, n)
+            resolved = 0
         else:
-            # the longest chunks first, so that no long one is left to run alone at the end;
-            # the results go back in the tasks' order (nothing depends on the workers)
-            order = sorted(range(len(tasks)), key=lambda i: -tasks[i][2].shape[0])
-            futures = [None] * len(tasks)
-            for i in order:
-                futures[i] = executor.submit(_task, tasks[i])
-            for i, f in enumerate(cf.as_completed(futures)):
-                if progress is not None:
-                    progress(i + 1, len(tasks))
-            results = [f.result() for f in futures]
-        # chunks were solved as if each began at rest (or from the settled scenarios); where
-        # the model's state at a cut (known only now) matters, solve that chunk again from
-        # it, in order: when it is not settled, or always when it is one of the scenarios
-        u_c = np.zeros((n, 3))
-        for r in results:
-            u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
-        resolved = [0] * len(models)
-        stop = threading.Event()
-
-        def resolve_axis(j: int) -> None:
-            # one axis' chain, in order: each chunk's start needs the u_c before it; the
-            # axes' chains share nothing (their own column of u_c), so they run side by side
-            for i, t in enumerate(tasks):
-                m, _, _, _, ja, s, _, _, _ = t
-                if ja != j or s == 0 or ahead:
-                    continue
-                if stop.is_set():           # another chain failed, or an interrupt
-                    return
-                x, held = _rest_states(m, cfg, R[:, j], u_c[:, j], s,
-                                       None if x0 is None else x0[j])
-                if scen != ("model",):
-                    x = start_scenarios(x, R[:, j], s, m, cfg,
-                                        held if cfg.start_held == "stop" else None)
-                elif all(_settled(xi, R[s, j]) for xi in x):
-                    continue
-                t2 = t[:7] + (x,) + t[8:]
-                r = _task(t2) if executor is None else executor.submit(_task, t2).result()
-                results[i] = r
-                u_c[s:s + r.u_c_V.shape[0], j] = r.u_c_V
-                resolved[j] += 1
-
-        if executor is None:
-            for j in range(len(models)):
-                resolve_axis(j)
-        else:
-            with cf.ThreadPoolExecutor(max_workers=len(models)) as chains:
-                try:
-                    for c in [chains.submit(resolve_axis, j) for j in range(len(models))]:
-                        c.result()
-                except BaseException:
-                    stop.set()              # the chains end after their chunk in flight
-                    raise
-        resolved = sum(resolved)
+            results, resolved = _run_chains(tasks, models, cfg, R, x0, executor, jobs,
+                                            progress, on_idle, on_axis)
     finally:
         if own is not None:
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved
             own.shutdown(cancel_futures=True)
+    u_c = np.zeros((n, 3))
+    for r in results:
+        u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
     wall = time.perf_counter() - t0
     # what is left of the chunks is their statistics: their u_c is in u_c, and their
     # references are R's (an hour at 1 kHz: 0.17 GB less during the simulations below)
-    futures = f = None
     results = [replace(r, u_c_V=np.empty(0)) for r in results]
     tasks = [t[:2] + (None,) + t[3:8] + (None,) for t in tasks]
     err_none = np.empty((n, 3))
