@@ -14,8 +14,10 @@ compiler would otherwise inflate the first run). Per run it gives
 * ``worker``: the peak RSS of the largest pool worker (``RUSAGE_CHILDREN`` once the pool is
   shut down; none with jobs 1, where every stage runs in the main process);
 * ``job PSS``: the peak of the whole job's proportional set size (main + workers, pages
-  the forked workers share with it counted once), sampled every 0.2 s from
-  ``/proc/PID/smaps_rollup`` (Linux; ``-`` elsewhere).
+  the forked workers share with it counted once), sampled every 0.05 s from
+  ``/proc/PID/smaps_rollup`` (Linux; ``-`` elsewhere). A sampled lower bound: a short peak
+  between two samples is missed, and the pages of shared libraries are split with every
+  other process that maps them, so it is printed without a verdict.
 
 Two lengths give each one's growth in bytes per sample, and its one-hour figure:
 extrapolated linearly from ``--minutes`` and its half, or measured with ``--hour`` (5
@@ -44,7 +46,7 @@ from long_program import write_long_program  # noqa: E402
 
 LIMIT_MB = 1024.0
 #: Seconds between two samples of the job's PSS.
-SAMPLE_S = 0.2
+SAMPLE_S = 0.05
 
 
 def child(program: Path, out: Path, jobs: int) -> None:
@@ -130,8 +132,8 @@ def report(jobs: int, rows: list[dict]) -> None:
             continue
         slope = (a1[key] - a0[key]) / (a1["samples"] - a0["samples"])      # MB per sample
         total = a1[key] + slope * (hour_s / (a1["motion_s"] / a1["samples"]) - a1["samples"])
-        parts.append(f"{name} {slope * 2**20:.0f} B/sample -> {total:.1f} MB "
-                     f"({'ok' if total <= LIMIT_MB else 'ABOVE'})")
+        verdict = "" if key == "pss_mb" else f" ({'ok' if total <= LIMIT_MB else 'ABOVE'})"
+        parts.append(f"{name} {slope * 2**20:.0f} B/sample -> {total:.1f} MB{verdict}")
     print(f"jobs {jobs}: one hour ({how}; limit {LIMIT_MB:.0f} MB): " + "; ".join(parts),
           flush=True)
 
