@@ -154,13 +154,18 @@ M2
 """
 
 
+def _main_job(mill, folder, name: str, text: str):
+    """A part's path, reference and main-job table (piqp, as the other refine tests)."""
+    p = folder / name
+    p.write_text(text)
+    ref = program_reference(p, mill)
+    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+
+
 @pytest.fixture(scope="module")
 def rest_job(mill, tmp_path_factory):
     """REST_PART's reference and its main-job table."""
-    p = tmp_path_factory.mktemp("rest") / "rest.nc"
-    p.write_text(REST_PART)
-    ref = program_reference(p, mill)
-    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+    return _main_job(mill, tmp_path_factory.mktemp("rest"), "rest.nc", REST_PART)
 
 
 def test_axes_with_long_rests_learn_by_the_linear_step_and_the_guard_keeps_a_worse_one(
@@ -388,10 +393,7 @@ TWO_RESTS_PART = REST_PART.replace("G1 X0 Y0\n", "G1 X0 Y0\nG4 P0.6\nG1 X6 Y3\n"
 @pytest.fixture(scope="module")
 def two_rests_job(mill, tmp_path_factory):
     """TWO_RESTS_PART's reference and its main-job table."""
-    p = tmp_path_factory.mktemp("rests") / "rests.nc"
-    p.write_text(TWO_RESTS_PART)
-    ref = program_reference(p, mill)
-    return p, ref, compensate(ref, mill, solver="piqp").u_c_V
+    return _main_job(mill, tmp_path_factory.mktemp("rests"), "rests.nc", TWO_RESTS_PART)
 
 
 def test_guard_stretches_hold_a_stop_its_rest_and_the_next_start(mill, two_rests_job):
