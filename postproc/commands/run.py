@@ -99,7 +99,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
 
     from postproc.config import load_machine
     from postproc.evaluate.report import job_report, preload
-    from postproc.evaluate.spread import machine_spread, spread_axis, spread_baseline
+    from postproc.evaluate.spread import machine_spread, spread_baseline
     from postproc.job import program_reference
     from postproc.nmpfp.compensate import compensate
     from postproc.outputs import check_writers
@@ -118,7 +118,6 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         raise InputError(f"-o: {out_dir} is not a folder")
     reference = program_reference(program_path, machine, warn)
     t_plan = time.perf_counter() - t0
-    started: dict = {}          # axis -> its spread runs with u_c, started as it is solved
     if "linuxcnc" in writers:   # its table must be computed on LinuxCNC's own motion
         from postproc.linuxcnc.reference import job_compensation
         comp = job_compensation(program_path, machine, reference, jobs=jobs,
@@ -133,11 +132,6 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
             nonlocal baseline
             baseline = spread_baseline(reference, machine, executor)
 
-        def axis_done(j: int, u_c_V) -> None:
-            # that axis' runs with its final u_c fill the workers the other axes leave idle
-            if executor is not None:
-                started[j] = spread_axis(reference, machine, j, u_c_V, executor)
-
         def progress(done: int, total: int) -> None:
             show(done, total)
             if done == 1 and executor is not None:
@@ -145,9 +139,9 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
                 preload()
 
         comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress,
-                          on_idle=idle, on_axis=axis_done)
+                          on_idle=idle)
     t_nmpfp = time.perf_counter() - t0 - t_plan
-    spread = machine_spread(comp, machine, executor, baseline, started)
+    spread = machine_spread(comp, machine, executor, baseline)
     report = replace(job_report(comp, machine, program_path, spread),
                      compute_time_s={"front_end_and_planner": round(t_plan, 3),
                                      "nmpfp": round(t_nmpfp, 3),

@@ -85,23 +85,18 @@ def _max_um(error_um: np.ndarray) -> dict[str, float]:
     return {a: float(np.max(np.abs(error_um[:, j]))) for j, a in enumerate(AXES)}
 
 
-def _runs(reference, machine: Machine, u_c_V: np.ndarray | None,
-          axes: range | tuple = range(len(AXES))) -> list[tuple]:
+def _runs(reference, machine: Machine, u_c_V: np.ndarray | None) -> list[tuple]:
     """The spread's runs with (or without) u_c: one per plant of :func:`spread_plants` and
-    axis of ``axes``, each carrying that axis' (N,) columns only: a task sent to a worker is
-    pickled whole, and the feeder thread of a process pool holds its last one. ``u_c_V``:
-    (N, 3), or (N,) for a single axis."""
+    axis, each carrying that axis' (N,) columns only: a task sent to a worker is pickled
+    whole, and the feeder thread of a process pool holds its last one."""
     plants = spread_plants(machine)
     for plant in plants:            # the same refusals as simulate's, before any task
         check_run(reference.sample_period_s, machine, plant)
-    n = len(reference)
-    if u_c_V is not None and np.shape(u_c_V) not in ((n, 3), (n,)):
-        raise ValueError(f"u_c_V has shape {np.shape(u_c_V)}, expected ({n}, 3) or ({n},)")
-    cols = (None if u_c_V is None else
-            [u_c_V] * len(AXES) if np.ndim(u_c_V) == 1 else [u_c_V[:, j] for j in range(3)])
+    if u_c_V is not None and np.shape(u_c_V) != (len(reference), 3):
+        raise ValueError(f"u_c_V has shape {np.shape(u_c_V)}, expected ({len(reference)}, 3)")
     return [(machine, plant, j, reference.position_mm[:, j],
-             None if cols is None else cols[j], axis_disturbance_V(plant, j, reference.t_s))
-            for plant in plants for j in axes]
+             None if u_c_V is None else u_c_V[:, j], axis_disturbance_V(plant, j, reference.t_s))
+            for plant in plants for j in range(len(AXES))]
 
 
 def _gather(values: list) -> list[dict[str, float]]:
@@ -132,23 +127,8 @@ def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = 
     return _start(_runs(reference, machine, None), executor)
 
 
-def spread_axis(reference, machine: Machine, j: int, u_c_V: np.ndarray,
-                executor: cf.Executor | None = None) -> list:
-    """Start the spread's runs of axis ``j`` with its final u_c (N,) V, one per plant of
-    :func:`spread_plants`, e.g. while the optimiser still solves the other axes (each
-    axis' run needs only its own columns). Pass them to :func:`machine_spread` by axis.
-
-    Returns
-    -------
-    list
-        Per plant, a future of (or, without ``executor``, the) max |R − P| of axis j, µm.
-    """
-    return _start(_runs(reference, machine, u_c_V, (j,)), executor)
-
-
 def machine_spread(comp: Compensation, machine: Machine,
-                   executor: cf.Executor | None = None, baseline: list | None = None,
-                   started: dict[int, list] | None = None) -> Spread:
+                   executor: cf.Executor | None = None, baseline: list | None = None) -> Spread:
     """Simulate the compensation on every plant of :func:`spread_plants`.
 
     Parameters
@@ -162,9 +142,6 @@ def machine_spread(comp: Compensation, machine: Machine,
         this process, in order. The result does not depend on it.
     baseline : list, optional
         :func:`spread_baseline` of ``comp.reference``, started earlier; computed here if None.
-    started : dict, optional
-        Axis -> :func:`spread_axis` of that axis with ``comp``'s u_c, started earlier; the
-        other axes' runs are started here.
 
     Returns
     -------
@@ -175,14 +152,7 @@ def machine_spread(comp: Compensation, machine: Machine,
     plants = spread_plants(machine)
     if baseline is None:
         baseline = spread_baseline(comp.reference, machine, executor)
-    started = dict(started or {})
-    rest = [j for j in range(len(AXES)) if j not in started]
-    fresh = _start(_runs(comp.reference, machine, comp.u_c_V, rest), executor)
-    k = len(rest)
-    for i, j in enumerate(rest):                # per plant, the rest axes' runs in order
-        started[j] = fresh[i::k]
-    # back to the order of _runs: plant after plant, axis after axis
-    with_uc = _gather([started[j][p] for p in range(len(plants)) for j in range(len(AXES))])
+    with_uc = _gather(_start(_runs(comp.reference, machine, comp.u_c_V), executor))
     none = _gather(baseline)
     if isinstance(executor, cf.ProcessPoolExecutor):
         # its feeder thread keeps the last task it pickled (a run's two columns) until it

@@ -472,34 +472,16 @@ def _settled(x: np.ndarray, R_s: float) -> bool:
 
 def _run_independent(tasks: list, executor: cf.Executor | None,
                      progress: Callable[[int, int], None] | None,
-                     on_idle: Callable[[], None] | None = None,
-                     axis_done: Callable[[int, np.ndarray], None] | None = None,
-                     n: int = 0) -> list[ChunkResult]:
+                     on_idle: Callable[[], None] | None = None) -> list[ChunkResult]:
     """Solve chunks whose start states are all known up front, on ``executor`` (in this
     process when None); the results in the tasks' order. ``on_idle`` is called once all
-    are queued, ``axis_done(j, u_c)`` once all of axis j's chunks are solved, with its
-    (n,) u_c."""
-    left: dict[int, int] = {}
-    for t in tasks:
-        left[t[4]] = left.get(t[4], 0) + 1
-    column: dict[int, np.ndarray] = {}
-
-    def one_done(j: int, r: ChunkResult) -> None:
-        if axis_done is None:
-            return
-        c = column.setdefault(j, np.zeros(n))
-        c[r.start:r.start + r.u_c_V.shape[0]] = r.u_c_V
-        left[j] -= 1
-        if left[j] == 0:
-            axis_done(j, column.pop(j))
-
+    are queued."""
     if executor is None:
         results = []
         for i, t in enumerate(tasks):
             results.append(_task(t))
             if progress is not None:
                 progress(i + 1, len(tasks))
-            one_done(t[4], results[-1])
         return results
     # the longest chunks first, so that no long one is left to run alone at the end; the
     # results go back in the tasks' order (nothing depends on the workers)
@@ -510,11 +492,9 @@ def _run_independent(tasks: list, executor: cf.Executor | None,
             futures[i] = executor.submit(_task, tasks[i])
         if on_idle is not None:
             on_idle()
-        index = {f: i for i, f in enumerate(futures)}
-        for k, f in enumerate(cf.as_completed(futures)):
+        for i, _ in enumerate(cf.as_completed(futures)):
             if progress is not None:
-                progress(k + 1, len(tasks))
-            one_done(tasks[index[f]][4], f.result())    # a failed chunk raises here
+                progress(i + 1, len(tasks))
         return [f.result() for f in futures]
     except BaseException:
         for f in futures:
@@ -524,8 +504,7 @@ def _run_independent(tasks: list, executor: cf.Executor | None,
 
 
 def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, executor,
-                jobs: int, progress, on_idle=None, axis_done=None
-                ) -> tuple[list[ChunkResult], int]:
+                jobs: int, progress, on_idle=None) -> tuple[list[ChunkResult], int]:
     """Solve every axis' chunks in order, each from the actual state the u_c before it
     leaves at its start; the results in the tasks' order, and how many chunks started
     from a state other than rest.
@@ -536,8 +515,7 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
     chains leave workers idle (fewer chains than ``jobs``), such from-rest solves of later
     chunks are started ahead and used if their start turns out settled. Which solve a
     chunk gets depends on the states only, so the results do not depend on the workers.
-    ``on_idle`` is called once, the first time a worker has nothing of the optimiser's to do;
-    ``axis_done(j, u_c)`` once axis j's chain is solved, with its (N,) u_c.
+    ``on_idle`` is called once, the first time a worker has nothing of the optimiser's to do.
     """
     scen = cfg.start_scenarios
     n_ax = len(models)
@@ -578,8 +556,6 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
                 t = decide(i)
                 resolved += t is not None and tasks[i][5] > 0
                 finish(i, _task(tasks[i] if t is None else t))
-            if axis_done is not None:
-                axis_done(j, u_c[:, j].copy())
         return results, resolved
 
     inflight: dict[cf.Future, int] = {}       # each chain's chunk being solved -> task index
@@ -623,10 +599,7 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
                 i = inflight.pop(f, None)
                 if i is not None:
                     finish(i, f.result())
-                    j = tasks[i][4]
-                    head[j] += 1
-                    if head[j] == len(chains[j]) and axis_done is not None:
-                        axis_done(j, u_c[:, j].copy())
+                    head[tasks[i][4]] += 1
     except BaseException:
         for f in list(inflight) + list(early.values()):
             f.cancel()
@@ -640,7 +613,6 @@ def compensate(reference: Reference, machine: Machine, *,
                executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
                on_idle: Callable[[], None] | None = None,
-               on_axis: Callable[[int, np.ndarray], None] | None = None,
                x0: np.ndarray | None = None,
                target_offset_mm: np.ndarray | None = None) -> Compensation:
     """NMPFP friction pre-compensation of a whole reference, eqs. (11)-(18).
@@ -666,9 +638,6 @@ def compensate(reference: Reference, machine: Machine, *,
     on_idle : callable(), optional
         Called once, when the optimiser first leaves one of the executor's workers idle
         (e.g. to queue other work there); never without an executor.
-    on_axis : callable(j, u_c), optional
-        Called once per axis as soon as its u_c (N,) V is final, before the other axes'
-        (e.g. to start that axis' simulations); the same values as the result's column.
     x0 : (3, m, 4) ndarray or a sequence of 3 (m, 4 or 5) arrays, optional
         Actual state [P, ω, q(-1), R(-1)] of each axis at sample 0 (u_c = 0 there), one
         row per friction model of ``nmpfp.friction_scales`` (e.g. a drive not yet settled
@@ -724,11 +693,11 @@ def compensate(reference: Reference, machine: Machine, *,
         own = executor = cf.ProcessPoolExecutor(max_workers=jobs)
     try:
         if ahead:
-            results = _run_independent(tasks, executor, progress, on_idle, on_axis, n)
+            results = _run_independent(tasks, executor, progress, on_idle)
             resolved = 0
         else:
             results, resolved = _run_chains(tasks, models, cfg, R, x0, executor, jobs,
-                                            progress, on_idle, on_axis)
+                                            progress, on_idle)
     finally:
         if own is not None:
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved

@@ -134,16 +134,6 @@ def test_spread_on_a_process_pool_equals_the_spread_in_process(root, mill, circl
         assert machine_spread(comp, mill, ex) == spread
 
 
-def test_spread_with_axes_started_early_equals_the_spread(mill, circle_spread):
-    """Runs of some axes started as their u_c was final (the main job's on_axis) give the
-    same spread as all started at the end."""
-    from postproc.evaluate.spread import machine_spread, spread_axis
-    comp, spread = circle_spread
-    early = {j: spread_axis(comp.reference, mill, j, comp.u_c_V[:, j]) for j in (2, 0)}
-    assert machine_spread(comp, mill, started=early) == spread
-    assert machine_spread(comp, mill, started={1: early[0]}) != spread   # X's runs as Y's
-
-
 def test_spread_worst_case_is_at_least_the_nominal_prediction(circle_spread):
     comp, spread = circle_spread
     for j, a in enumerate("XYZ"):

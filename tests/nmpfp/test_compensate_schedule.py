@@ -135,23 +135,3 @@ def test_on_idle_is_called_once_when_a_worker_has_nothing_to_do():
         # three chains and one later chunk from rest leave most of 8 workers idle
         compensate(ref, MACHINE, executor=ex, jobs=8, on_idle=lambda: seen.append("pool"))
     assert seen == ["pool"]
-
-
-@pytest.mark.parametrize("scenarios, workers", [(("model",), 0), (("model",), 2), ((0.0,), 2),
-                                                ((0.0,), 0)])
-def test_on_axis_gives_each_axis_final_u_c_once(scenarios, workers):
-    import dataclasses
-
-    ref = _starts_after_rests(2)
-    mach = dataclasses.replace(MACHINE, nmpfp=dataclasses.replace(MACHINE.nmpfp,
-                                                                   start_scenarios=scenarios))
-    got = []
-    if workers:
-        with cf.ThreadPoolExecutor(max_workers=workers) as ex:
-            comp = compensate(ref, mach, executor=ex, jobs=workers,
-                              on_axis=lambda j, u: got.append((j, u)))
-    else:
-        comp = compensate(ref, mach, on_axis=lambda j, u: got.append((j, u)))
-    assert sorted(j for j, _ in got) == [0, 1, 2]
-    for j, u in got:
-        np.testing.assert_array_equal(u, comp.u_c_V[:, j])
