@@ -722,21 +722,26 @@ def compensate(reference: Reference, machine: Machine, *,
             # the plan takes every long rest to end in the nominal scenario's state (the
             # rigid stick's wound-up integrator is not what a creeping drive keeps): the
             # prediction takes it too, each chunk simulated from that state
-            p0, p1 = np.empty(n), np.empty(n)
             nom = _nominal_scenario(scen) * pred.n_models + pred.nominal
-            for (s, e), t in zip(split_at_rests(R[:, j], cfg),
-                                 [t for t in tasks if t[4] == j]):
-                xs = xn if s == 0 else t[7][nom]
-                p0[s:e] = simulate_axis(m, R[s:e, j], x0=xs).position_mm
-                p1[s:e] = simulate_axis(m, R[s:e, j], u_c[s:e, j], x0=xs).position_mm
-        else:
-            p0 = simulate_axis(m, R[:, j], x0=xn).position_mm
-            p1 = simulate_axis(m, R[:, j], u_c[:, j], x0=xn).position_mm
-        err_none[:, j] = (R[:, j] - p0) * 1e3
-        err_comp[:, j] = (R[:, j] - p1) * 1e3
-        ed_none[j] = np.max(np.abs((p0 - ideal) * 1e3))
-        ed_comp[j] = np.max(np.abs((p1 - ideal) * 1e3))
-        del ideal, p0, p1
+            starts = [(s, e, xn if s == 0 else t[7][nom]) for (s, e), t in
+                      zip(split_at_rests(R[:, j], cfg), [t for t in tasks if t[4] == j])]
+        # one prediction at a time, reduced at once: an hour's (N,) arrays are 30 MB each
+        for err, ed, u in ((err_none, ed_none, None), (err_comp, ed_comp, u_c[:, j])):
+            if ahead:
+                p = np.empty(n)
+                for s, e, xs in starts:
+                    p[s:e] = simulate_axis(m, R[s:e, j], None if u is None else u[s:e],
+                                           x0=xs).position_mm
+            else:
+                p = simulate_axis(m, R[:, j], u, x0=xn).position_mm
+            d = R[:, j] - p
+            d *= 1e3
+            err[:, j] = d
+            np.subtract(p, ideal, out=d)
+            d *= 1e3
+            ed[j] = np.max(np.abs(d, out=d))
+            del p, d
+        del ideal
     if not np.all(np.isfinite(u_c)) or not np.all(np.isfinite(err_comp)):
         raise SolverError("NMPFP produced a non-finite compensation")  # never expected
     stats = _stats(results, models, wall, n, reference.sample_period_s, solver, err_none,
