@@ -702,14 +702,15 @@ def compensate(reference: Reference, machine: Machine, *,
         if own is not None:
             # on an interruption (Ctrl-C, SIGTERM) the queued chunks are dropped, not solved
             own.shutdown(cancel_futures=True)
-    u_c = np.zeros((n, 3))
-    for r in results:
-        u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
     wall = time.perf_counter() - t0
-    # what is left of the chunks is their statistics: their u_c is in u_c, and their
-    # references are R's (an hour at 1 kHz: 0.17 GB less during the simulations below)
-    results = [replace(r, u_c_V=np.empty(0)) for r in results]
+    # what is left of the chunks is their statistics: their references are R's, and each
+    # one's u_c goes into u_c as it is dropped (an hour at 1 kHz: 89 MB an (N, 3) table)
     tasks = [t[:2] + (None,) + t[3:8] + (None,) for t in tasks]
+    u_c = np.zeros((n, 3))
+    for i, r in enumerate(results):
+        u_c[r.start:r.start + r.u_c_V.shape[0], r.axis] = r.u_c_V
+        results[i] = replace(r, u_c_V=np.empty(0))
+    r = None
     err_none = np.empty((n, 3))
     err_comp = np.empty((n, 3))
     ed_none = np.empty(3)               # max |P − P_ideal| per axis, µm
