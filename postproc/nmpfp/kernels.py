@@ -158,21 +158,43 @@ def _window_errors_impl(M, fp, R, uc0, z, du_max, x0, Pstar, s, weighted, E_out,
     for i in range(n_p):
         E_out[i] = (P[i] - Pstar[i]) * 1e3
     if weighted:
-        # √μ_i·u_c(k+i), u_c(k+i) = u_c(k) + Δū Σ_{j<i} z_j, held after n_c (eq. 13)
-        acc = 0.0
-        for i in range(n_p):
-            if i > 0:
-                acc += z[i - 1] if i - 1 < n_c else 0.0
-            E_out[n_p + i] = s[i] * (uc0 + du_max * acc)
-            if want_jac:
-                g = s[i] * du_max
-                for j in range(n_c):
-                    G_out[n_p + i, j] = g if j < i else 0.0
-                dd_out[n_p + i, 0] = 0.0
-                dd_out[n_p + i, 1] = 0.0
+        _weight_rows_fast(uc0, z, du_max, s, n_p, E_out, G_out, want_jac, dd_out)
 
 
+def _weight_rows_impl(uc0, z, du_max, s, r0, E_out, G_out, want_jac, dd_out):
+    """The input-weight rows r0 … r0+n_p-1 of E (and G, zero ∂d rows):
+    √μ_i·u_c(k+i), u_c(k+i) = u_c(k) + Δū Σ_{j<i} z_j, held after n_c (eq. 13)."""
+    n_p = s.shape[0]
+    n_c = z.shape[0]
+    acc = 0.0
+    for i in range(n_p):
+        if i > 0:
+            acc += z[i - 1] if i - 1 < n_c else 0.0
+        E_out[r0 + i] = s[i] * (uc0 + du_max * acc)
+        if want_jac:
+            g = s[i] * du_max
+            for j in range(n_c):
+                G_out[r0 + i, j] = g if j < i else 0.0
+            dd_out[r0 + i, 0] = 0.0
+            dd_out[r0 + i, 1] = 0.0
+
+
+_weight_rows_fast = compiled(_weight_rows_impl)
 _window_errors_fast = compiled(_window_errors_impl)
+
+
+def weight_rows(uc0: float, z: np.ndarray, du_max: float, s: np.ndarray, r0: int,
+                E_out: np.ndarray, G_out: np.ndarray | None = None,
+                dd_out: np.ndarray | None = None) -> None:
+    """Write the input-weight rows of a window's E from row ``r0`` (and of G and the ∂d
+    table when given): √μ_i·u_c(k+i) for i = 0 … n_p-1, ``s`` (n_p,) the √μ_i; the one
+    home of those rows, also behind :func:`window_errors`."""
+    if G_out is None:
+        _weight_rows_fast(float(uc0), z, float(du_max), s, int(r0), E_out, _NO_JAC, False,
+                          _NO_DD)
+    else:
+        _weight_rows_fast(float(uc0), z, float(du_max), s, int(r0), E_out, G_out, True,
+                          dd_out)
 
 
 def window_errors(M: np.ndarray, fp: np.ndarray, R: np.ndarray, uc0: float, z: np.ndarray,

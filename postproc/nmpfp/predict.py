@@ -277,7 +277,7 @@ class Window:
     """:meth:`Predictor.errors` at one window start, x0, u_c(k), R and P* fixed
     (:meth:`Predictor.window`): E(z) and G(z) for any iterate z."""
 
-    __slots__ = ("pred", "uc0_V", "R_mm", "Pstar_mm", "x_nominal", "xs", "weights", "_G_w")
+    __slots__ = ("pred", "uc0_V", "R_mm", "Pstar_mm", "x_nominal", "xs", "weights")
 
     def __init__(self, pred: Predictor, x0: np.ndarray, uc0_V: float, R_mm: np.ndarray,
                  Pstar_mm: np.ndarray):
@@ -288,7 +288,6 @@ class Window:
         self.x_nominal = pred.nominal_state(x0)
         self.xs = pred.states(x0) if pred.n_models > 1 else None
         self.weights = pred.input_weights(x0, R_mm) if pred.weighted else None
-        self._G_w = None        # the input-weight block of G: it does not depend on z
 
     def errors(self, z: np.ndarray, G_out: np.ndarray | None = None,
                dd_out: np.ndarray | None = None) -> np.ndarray:
@@ -306,35 +305,20 @@ class Window:
             return E
         if self.weights is None:
             return self._model_errors(z, G_out, dd_out)
-        rows = slice(m * n_p, None)
-        E_m = self._model_errors(z, None if G_out is None else G_out[:m * n_p],
-                                 None if dd_out is None else dd_out[:m * n_p])
-        s = self.weights
-        # u_c(k+i) = u_c(k) + Δū Σ_{j<i} z_j, held after n_c (eq. 13)
-        U = np.empty(n_p)
-        U[0] = 0.0
-        U[1:] = np.cumsum(np.concatenate([z, np.zeros(max(0, n_p - 1 - z.shape[0]))])
-                          [:n_p - 1])
-        U = s * (self.uc0_V + pred.du_max_V * U)
-        if G_out is not None:
-            if self._G_w is None:
-                self._G_w = np.tril(np.ones((n_p, z.shape[0])), -1) * (s * pred.du_max_V)[:, None]
-            G_out[rows] = self._G_w
-        if dd_out is not None:
-            dd_out[rows] = 0.0
-        return np.concatenate([E_m, U])
+        E = np.empty(pred.n_rows)
+        E[:m * n_p] = self._model_errors(z, None if G_out is None else G_out[:m * n_p],
+                                         None if dd_out is None else dd_out[:m * n_p])
+        if G_out is not None and dd_out is None:
+            dd_out = np.empty((pred.n_rows, 2))
+        kernels.weight_rows(self.uc0_V, z, pred.du_max_V, self.weights, m * n_p, E, G_out,
+                            dd_out)
+        return E
 
     def _model_errors(self, z, G_out, dd_out) -> np.ndarray:
+        """The friction rows of E (and G) of a cost of several models (one: the kernel)."""
         pred = self.pred
         m, n_p = pred.n_models, pred.n_p
         du = z * pred.du_max_V
-        if m == 1:
-            P = np.empty(n_p)
-            kernels.rollout(pred.M, pred.fp, self.R_mm, self.uc0_V, du, self.x_nominal, P,
-                            G_out, None, dd_out)
-            if G_out is not None:
-                G_out *= 1e3 * pred.du_max_V
-            return (P - self.Pstar_mm) * 1e3
         xs = self.xs
         w = 1.0 / np.sqrt(m)
         E = np.empty(m * n_p)
