@@ -9,6 +9,7 @@
     postproc identify [LOG | --plan] --machine M  identification program / fit of its log
     postproc twincat-table A.nc B.nc ... --machine M  one TwinCAT friction list per axis
     postproc refine PROGRAM --machine M --log RUN  new tables learned from logged runs
+    postproc serve --machine M               stay resident: later commands start warm
 
 ``--scheduler ADDRESS`` (before or after the command) runs the main job's work on a Dask
 cluster. Start-up stays short: every command module imports its heavy dependencies
@@ -33,8 +34,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from typing import Callable, Sequence
 
 from postproc import __version__
-from postproc.commands import (batch, cam, evaluate, identify, moves, refine, run, trajectory,
-                               twincat_table, watch)
+from postproc.commands import (batch, cam, evaluate, identify, moves, refine, run, serve,
+                               trajectory, twincat_table, watch)
 from postproc.errors import Interrupted, PostprocError
 from postproc.outputs import signals_held
 from postproc.progress import end_line
@@ -48,6 +49,7 @@ COMMANDS: dict[str, object] = {
     "moves": moves,
     "refine": refine,
     "run": run,
+    "serve": serve,
     "trajectory": trajectory,
     "twincat-table": twincat_table,
     "watch": watch, "cam": cam,
@@ -123,8 +125,12 @@ _OWNER_PID = [os.getpid()]
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, use_server: bool = True) -> int:
     """Run the command line; returns the exit code.
+
+    Run as the program (``argv`` None), the command runs in a ``postproc serve`` server
+    that serves this code when one is listening (:mod:`postproc.serve`; ``use_server``
+    False: never, the server's own children), and this process ends with its exit code.
 
     SIGTERM unwinds like Ctrl-C (outputs half written are removed) and exits 143 with a
     message; Ctrl-C exits 130. Called with ``argv`` (tests, scripts), the caller's signal
@@ -135,7 +141,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     Ctrl-C would end the process by -2 without a word, is skipped: every output file is
     closed by then.
     """
-    code = _guarded(argv)
+    code = None
+    if argv is None and use_server and sys.argv[1:2] != ["serve"]:
+        from postproc.serve import forward
+        code = forward(sys.argv[1:])
+    if code is None:
+        code = _guarded(argv)
     if argv is None:
         import atexit
         atexit._run_exitfuncs()

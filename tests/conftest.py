@@ -35,6 +35,11 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# A `postproc serve` of the developer's would run the commands the tests start, without the
+# tests' patches (their drivers call cli.main): the suite runs every command itself, except
+# tests/job/test_serve.py, which starts its own server.
+os.environ["POSTPROC_NO_SERVER"] = "1"
+
 
 def share_cores(worker: str | None, count: int, cpus: list[int]) -> set[int] | None:
     """The cores xdist worker ``worker`` (``"gw<i>"``) of ``count`` runs on; None outside xdist.
