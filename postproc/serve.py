@@ -12,10 +12,11 @@ fresh process would (:func:`postproc.cli.main`) with those files, in its own pro
 group, and the client exits with the child's exit code. The child is a fresh process for
 every purpose that matters: nothing a command does reaches the server or the next command.
 
-* Signals: the client passes SIGINT, SIGTERM, SIGHUP and SIGQUIT on to the child's
-  process group (the command and its pool workers, as a terminal's Ctrl-C reaches a local
-  run), so Ctrl-C cleans up and exits 130 as it does locally. A client that dies
-  (``kill -9``) closes its socket; the server then sends the child SIGTERM.
+* Signals: the client passes SIGINT, SIGHUP and SIGQUIT on to the child's process group
+  (the command and its pool workers, as a terminal's Ctrl-C reaches a local run), and
+  SIGTERM to the command alone (as ``kill PID`` would), so either cleans up and exits 130
+  or 143 as it does locally. A client that dies (``kill -9``) closes its socket; the
+  server then sends the command SIGTERM.
 * Same code only: the client sends a fingerprint of the code it would run (the package
   files' sizes and times, the interpreter, the installed packages' folders, the
   environment variables libraries read at import). A server whose fingerprint differs
@@ -176,8 +177,13 @@ def forward(argv: list[str]) -> int | None:
         previous = {}
 
         def pass_on(signum, frame) -> None:
+            # as a terminal sends them (Ctrl-C, Ctrl-backslash, hang-up): to its group;
+            # SIGTERM, as `kill PID` sends it: to the command alone
             try:
-                os.killpg(pgid, signum)
+                if signum == signal.SIGTERM:
+                    os.kill(pgid, signum)
+                else:
+                    os.killpg(pgid, signum)
             except ProcessLookupError:
                 pass
 
@@ -394,7 +400,7 @@ def serve(path: Path, idle_timeout_s: float | None = None, log=None) -> int:
                 if conn in ready and not _alive(conn):
                     # its client went away (it sends nothing after its request): stop it
                     try:
-                        os.killpg(pid, signal.SIGTERM)
+                        os.kill(pid, signal.SIGTERM)
                     except ProcessLookupError:
                         pass
             if listener in ready:
@@ -405,7 +411,7 @@ def serve(path: Path, idle_timeout_s: float | None = None, log=None) -> int:
     finally:
         for pid in list(children):
             try:
-                os.killpg(pid, signal.SIGTERM)
+                os.kill(pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
         while children:

@@ -88,12 +88,14 @@ def test_main_job_through_the_server_writes_what_a_fresh_process_writes(server, 
     machine = str(root / "machines" / "mill.yaml")
     before = len(_commands(log))
     # relative paths: the child runs in the client's folder
-    served = _cli(root, sock, ["fan.nc", "--machine", machine, "-o", "served"], job)
+    # --jobs 2: the figure is drawn by a worker of the server's warm pool
+    served = _cli(root, sock, ["fan.nc", "--machine", machine, "-o", "served", "--jobs", "2"],
+                  job)
     assert served.returncode == 0, served.stderr
     assert len(_commands(log)) == before + 1
     assert "fan.nc --machine" in _commands(log)[-1]
-    local = _cli(root, sock, ["fan.nc", "--machine", machine, "-o", "local"], job,
-                 POSTPROC_NO_SERVER="1")
+    local = _cli(root, sock, ["fan.nc", "--machine", machine, "-o", "local", "--jobs", "2"],
+                 job, POSTPROC_NO_SERVER="1")
     assert local.returncode == 0, local.stderr
     assert len(_commands(log)) == before + 1
     a, b = _outputs(job / "served"), _outputs(job / "local")
@@ -141,9 +143,10 @@ def _wait_command(log: Path, count: int) -> str:
     return _commands(log)[-1]
 
 
-def test_ctrl_c_reaches_the_command_and_leaves_nothing(server, root):
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_reaches_the_command_and_leaves_nothing(server, root, signum, code):
     work, sock, log = server
-    out = work / "interrupted"
+    out = work / f"interrupted{code}"
     n = len(_commands(log))
     proc = subprocess.Popen([sys.executable, "-m", "postproc",
                              str(root / "samples" / "pocket.nc"), "--machine",
@@ -152,10 +155,11 @@ def test_ctrl_c_reaches_the_command_and_leaves_nothing(server, root):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     _wait_command(log, n + 1)
     time.sleep(0.5)                 # inside the optimiser
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
-    assert "postproc: interrupted" in stderr and "Traceback" not in stderr
+    assert proc.returncode == code, stderr
+    assert ("postproc: interrupted" if code == 130 else "SIGTERM received") in stderr
+    assert "Traceback" not in stderr
     assert not out.exists() or not any(out.iterdir())
 
 
