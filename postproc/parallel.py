@@ -17,9 +17,23 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import os
+import sys
 from typing import Iterator
 
 from postproc.errors import InputError
+
+class LocalPool(cf.ProcessPoolExecutor):
+    """The local process pool; ``plots_loaded``: its workers start with matplotlib imported.
+
+    They are forked from this process, after the pool is made: what this process had
+    imported by then, they have. The main job gives its figure to such a worker
+    (:func:`postproc.commands.run.figure_in_worker`), and draws it itself otherwise.
+    """
+
+    def __init__(self, max_workers: int):
+        super().__init__(max_workers=max_workers)
+        self.plots_loaded = "matplotlib.pyplot" in sys.modules
+
 
 #: Seconds to wait for a Dask scheduler before refusing its address.
 SCHEDULER_TIMEOUT_S = 10.0
@@ -60,7 +74,7 @@ def open_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[cf.Ex
         if jobs == 1:
             yield None
             return
-        with cf.ProcessPoolExecutor(max_workers=jobs) as ex:
+        with LocalPool(jobs) as ex:
             yield ex
         return
     try:

@@ -141,6 +141,8 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
         comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress,
                           on_idle=idle)
     t_nmpfp = time.perf_counter() - t0 - t_plan
+    # queued before the spread's runs: the figure is drawn while they and the report run
+    png = None if no_plot else figure_in_worker(comp, executor)
     spread = machine_spread(comp, machine, executor, baseline)
     report = replace(job_report(comp, machine, program_path, spread),
                      compute_time_s={"front_end_and_planner": round(t_plan, 3),
@@ -149,18 +151,34 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
                                                      - t_nmpfp, 3)})
 
     return write_job_outputs(comp, machine, writers, out_dir, program_path, report,
-                             inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0)
+                             inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0,
+                             png=png)
+
+
+def figure_in_worker(comp, executor):
+    """The future of the report figure's PNG, drawn by a local worker; None: draw it here.
+
+    Only by a pool whose workers start with matplotlib imported (``LocalPool.plots_loaded``:
+    a ``postproc serve`` child's, a later job's in one process): a worker that must first
+    import it would finish later than this process does (it imports it meanwhile).
+    """
+    if not getattr(executor, "plots_loaded", False):
+        return None
+    from postproc.evaluate.figures import render_report, report_figure
+
+    return executor.submit(render_report, report_figure(comp))
 
 
 def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path, report, *,
                       inputs: list, no_plot: bool, quiet: bool, t0: float,
-                      extra: tuple = ()) -> str:
+                      extra: tuple = (), png=None) -> str:
     """Write the writers' files, the report and its figure as one set; the summary text.
 
     The one way the main job and ``refine`` write their outputs (``outputs.write_outputs``
     with the report's producer); ``t0`` is the command's start (``time.perf_counter()``)
     for the total time in the summary; ``inputs`` are refused as output paths; ``extra``
-    further producers of the same set (refine's history).
+    further producers of the same set (refine's history); ``png`` the figure's future
+    (:func:`figure_in_worker`), else it is drawn here.
     """
     from dataclasses import replace
 
@@ -172,8 +190,12 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
     stem = program_path.stem
 
     def figure(folder: Path) -> list[Path]:
-        plot_report(comp, folder / f"{stem}.report.png")
-        return [folder / f"{stem}.report.png"]
+        path = folder / f"{stem}.report.png"
+        if png is None:
+            plot_report(comp, path)
+        else:
+            path.write_bytes(png.result())
+        return [path]
 
     written = write_outputs(comp, machine, writers, out_dir, stem, program_path,
                             extra=[report_producer(report, f"{stem}.report",

@@ -10,6 +10,7 @@ stem is ``<program stem>.evaluate``. The main job: ``<stem>.report.png``
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
@@ -165,38 +166,72 @@ def envelope(t_s: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS):
     return t_out, y_out
 
 
-def plot_report(comp, path: Path) -> None:
-    """The main job's figure: predicted tracking error per axis with/without u_c, and u_c.
+#: The main job's figure's margins (fractions of its 9 x 9 inches): room for the y labels
+#: and tick labels of up to five characters, the x label and the title.
+REPORT_MARGINS = dict(left=0.09, right=0.98, bottom=0.055, top=0.955, hspace=0.08)
 
-    Parameters
-    ----------
-    comp : Compensation
-        ``error_none_um``, ``error_comp_um`` and ``u_c_V``, all (N, 3).
-    path : Path
-        The PNG to write.
+
+@dataclass(frozen=True)
+class ReportFigure:
+    """What the main job's figure draws, reduced to its resolution (:func:`envelope`).
+
+    ``error_none_um``, ``error_comp_um``, ``u_c_V``: per axis a pair (t_s, values) of
+    (M,) arrays; ``title``. Small whatever the part's length: it can be sent to a worker.
     """
+
+    error_none_um: tuple
+    error_comp_um: tuple
+    u_c_V: tuple
+    title: str
+
+
+def report_figure(comp) -> ReportFigure:
+    """The main job's figure of ``comp`` (``error_none_um``, ``error_comp_um``, ``u_c_V``,
+    all (N, 3)), ready to :func:`render_report`."""
+    t = comp.reference.t_s
+
+    def series(table):
+        return tuple(envelope(t, table[:, j]) for j in range(len(AXES)))
+
+    return ReportFigure(series(comp.error_none_um), series(comp.error_comp_um),
+                        series(comp.u_c_V),
+                        f"{Path(comp.reference.source).name}: predicted tracking errors "
+                        "(nominal model)")
+
+
+def render_report(fig_data: ReportFigure) -> bytes:
+    """The PNG of the main job's figure: tracking error per axis with/without u_c, and u_c."""
+    import io
+
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = comp.reference.t_s
     fig, axs = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     for j, a in enumerate(AXES):
-        axs[j].plot(*envelope(t, comp.error_none_um[:, j]), lw=0.8,
-                    label=f"{_label('none')} (none)")
-        axs[j].plot(*envelope(t, comp.error_comp_um[:, j]), lw=0.8, label=_label("nmpfp"))
+        axs[j].plot(*fig_data.error_none_um[j], lw=0.8, label=f"{_label('none')} (none)")
+        axs[j].plot(*fig_data.error_comp_um[j], lw=0.8, label=_label("nmpfp"))
         axs[j].set_ylabel(f"{a} error (µm)")
         axs[j].grid(alpha=0.3)
     axs[0].legend(loc="upper right", fontsize=8)
     for j, a in enumerate(AXES):
-        axs[3].plot(*envelope(t, comp.u_c_V[:, j]), lw=0.8, label=a)
+        axs[3].plot(*fig_data.u_c_V[j], lw=0.8, label=a)
     axs[3].set_ylabel("u_c (V)")
     axs[3].set_xlabel("t (s)")
     axs[3].legend(loc="upper right", fontsize=8)
     axs[3].grid(alpha=0.3)
-    fig.suptitle(f"{Path(comp.reference.source).name}: predicted tracking errors (nominal model)")
-    fig.tight_layout()
+    fig.suptitle(fig_data.title)
+    # fixed margins, not tight_layout: its extra drawing pass was a quarter of the figure's
+    # time, and the labels' extents do not change from part to part
+    fig.subplots_adjust(**REPORT_MARGINS)
+    png = io.BytesIO()
     try:
-        fig.savefig(path, dpi=110, format="png")
+        fig.savefig(png, dpi=110, format="png")
     finally:
         plt.close(fig)
+    return png.getvalue()
+
+
+def plot_report(comp, path: Path) -> None:
+    """Write the main job's figure of ``comp`` (:func:`report_figure`) to the PNG ``path``."""
+    Path(path).write_bytes(render_report(report_figure(comp)))

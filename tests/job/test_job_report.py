@@ -191,3 +191,22 @@ def test_markdown_and_text_show_the_spread_and_warn_beyond_twice_the_nominal(roo
     assert "on axis X" not in calm and "Spread over plausible machines" in calm
     assert "Spread" not in format_report(job_report(_comp(root), mill,
                                                     root / "samples" / "circle3d.nc"), "text")
+
+
+def test_a_warm_pool_draws_the_figure_a_cold_one_leaves_it_here(root, tmp_path):
+    import concurrent.futures as cf
+
+    import matplotlib.pyplot  # noqa: F401  (what makes a pool warm)
+
+    from postproc.commands.run import figure_in_worker
+    from postproc.parallel import LocalPool
+
+    comp = _comp(root)
+    plot_report(comp, tmp_path / "here.png")
+    with LocalPool(1) as pool:
+        assert pool.plots_loaded
+        png = figure_in_worker(comp, pool)
+        assert png is not None and png.result() == (tmp_path / "here.png").read_bytes()
+    with cf.ThreadPoolExecutor(1) as other:     # not a local pool: drawn in this process
+        assert figure_in_worker(comp, other) is None
+    assert figure_in_worker(comp, None) is None
