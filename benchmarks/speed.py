@@ -1,25 +1,29 @@
 """Speed of the main job with the default settings: wall time over motion time.
 
-For each sample part, the whole main job as `postproc PART --machine machines/mill.yaml`
-runs it (:func:`postproc.commands.run.run_job`: front end + planner, NMPFP on all three
-axes, the spread's 12 simulations, report with figure, writers) with ``--jobs`` local
-workers, printed as wall time / motion time (issue 17's target: <= 0.1, i.e. 10x faster
-than the motion), CPU time / motion time (this process and its workers: what the figure
-would be on an idle machine with one core), and the p99 window latency, wall and CPU
-(target <= 5 ms). The machine is shared: the load average is printed with every part.
-Then, measured in this same run:
+For each sample part:
 
-* jobs 2 over jobs 1 on the whole main job of the first part (target >= 1.8x), and
-  whether the outputs are byte-identical;
-* the NMPFP back ends on the first part (compensation only, jobs 1): clarabel (the
-  cvxpy reference) over the default, piqp over the default, and the change of the max
-  predicted error.
+* **the whole command** as a user runs it, ``postproc PART --machine machines/mill.yaml``
+  (a subprocess; wall time from its start to its exit): in a fresh process (``cold``,
+  ``POSTPROC_NO_SERVER=1``) and through a ``postproc serve`` this benchmark starts
+  (``served``, :mod:`postproc.serve`), at the default ``--jobs`` and at ``--jobs 1``:
+  wall / motion (issue 17's target: <= 0.1, i.e. 10x faster than the motion) and the
+  served jobs 2 over jobs 1 speed-up (target >= 1.8), with whether their tables are the
+  same bytes;
+* the main job in this process (:func:`postproc.commands.run.run_job`: front end +
+  planner, NMPFP on all three axes, the spread's simulations, report with figure,
+  writers), with CPU time / motion (this process and its workers) and the p99 window
+  latency, wall and CPU (target <= 5 ms).
+
+The machine is shared: the load average is printed with every part. Then, in this same
+run, the NMPFP back ends on the first part (compensation only, jobs 1): clarabel (the
+cvxpy reference) over the default, piqp over the default, and the change of the max
+predicted error.
 
     PYTHONPATH=. python benchmarks/speed.py [--parts fan,circle3d] [--jobs N] [--smoke | --hour]
 
 ``--smoke``: fan only, and the back ends on its first 1.5 s. ``--hour``: only the generated
-one-hour program (:mod:`long_program`), with the peak RSS of this process (the main job's)
-and of its largest worker; no jobs or back-end comparison.
+one-hour program (:mod:`long_program`), in this process, with the peak RSS of this process
+(the main job's) and of its largest worker; no command or back-end comparison.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ import inspect
 import json
 import os
 import resource
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -93,6 +99,68 @@ def same_outputs(a: Path, b: Path) -> bool:
     return bool(names) and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
 
 
+def command(path: Path, jobs: int, out: Path, env: dict) -> float:
+    """Wall time of ``postproc PATH --machine mill.yaml --jobs N`` as a subprocess, s."""
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "postproc", str(path), "--machine", str(MACHINE),
+                        "-o", str(out), "--jobs", str(jobs), "--quiet"], cwd=ROOT, env=env,
+                       capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"postproc {path.name} failed ({r.returncode}): {r.stderr}")
+    return wall
+
+
+def start_server(tmp: Path, env: dict) -> subprocess.Popen:
+    """``postproc serve`` on a socket of its own (env's POSTPROC_SERVER), once it serves."""
+    log = tmp / "serve.log"
+    proc = subprocess.Popen([sys.executable, "-m", "postproc", "serve", "--machine",
+                             str(MACHINE)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=log.open("w"))
+    while "serving on" not in log.read_text():
+        if proc.poll() is not None:
+            raise SystemExit(f"postproc serve failed: {log.read_text()}")
+        time.sleep(0.05)
+    return proc
+
+
+def commands(parts: list[str], jobs: int, tmp: Path) -> bool:
+    """The whole command on each part, cold and served; True if jobs 1 and N agree."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("POSTPROC_NO_SERVER", None)
+    cold = dict(env, POSTPROC_NO_SERVER="1")
+    served = dict(env, POSTPROC_SERVER=str(tmp / "srv" / "serve.sock"))
+    print(f"\nthe whole command, postproc PART --machine machines/mill.yaml (wall / motion; "
+          f"target <= 0.10), cold = a fresh process, served = through postproc serve; "
+          f"jobs {jobs} unless said:")
+    server = start_server(tmp, served)
+    ok = True
+    try:
+        for name in parts:
+            path = ROOT / "samples" / f"{name}.nc"
+            motion = json.loads(_report(path, tmp, "cold", jobs, cold))["duration_s"]
+            w_cold = command(path, jobs, tmp / f"{name}.cold", cold)
+            w_srv = command(path, jobs, tmp / f"{name}.served", served)
+            w_srv1 = command(path, 1, tmp / f"{name}.served1", served)
+            same = same_outputs(tmp / f"{name}.served", tmp / f"{name}.served1")
+            ok &= same
+            print(f"{name:12s} motion {motion:7.2f} s  cold {w_cold:6.2f} s = {w_cold / motion:5.3f}"
+                  f"  served {w_srv:6.2f} s = {w_srv / motion:5.3f}  served jobs 1 "
+                  f"{w_srv1:6.2f} s: jobs {jobs}/jobs 1 speed-up {w_srv1 / w_srv:4.2f}x "
+                  f"(target >= 1.8), tables identical: {same}  [{load()}]", flush=True)
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(60)
+    return ok
+
+
+def _report(path: Path, tmp: Path, tag: str, jobs: int, env: dict) -> str:
+    """The report of one unmeasured run (it also fills numba's cache for the cold runs)."""
+    out = tmp / f"{path.stem}.{tag}.first"
+    command(path, jobs, out, env)
+    return (out / f"{path.stem}.report.json").read_text()
+
+
 def timed(ref, machine, **kw):
     t0, c0 = time.perf_counter(), time.process_time()
     comp = compensate(ref, machine, **kw)
@@ -134,20 +202,15 @@ def main() -> int:
           flush=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
+        ok &= commands(parts, a.jobs, Path(tmp))
+        print("\nthe main job in this process:")
         for name in parts:
             r = main_job(ROOT / "samples" / f"{name}.nc", a.jobs, Path(tmp) / name)
             print(f"{name:12s} motion {r['motion']:7.2f} s  wall {r['wall']:7.2f} s  wall/motion "
                   f"{r['wall'] / r['motion']:5.3f}  CPU/motion {r['cpu'] / r['motion']:5.3f} "
                   f"(target <= 0.10)  p99 window {r['p99']:6.2f} ms wall, {r['p99_cpu']:5.2f} "
                   f"ms CPU (target <= 5)  [{load()}; stages s: {r['stages']}]", flush=True)
-        first = ROOT / "samples" / f"{parts[0]}.nc"
-        r1 = main_job(first, 1, Path(tmp) / "jobs1")
-        r2 = main_job(first, 2, Path(tmp) / "jobs2")
-        same = same_outputs(Path(tmp) / "jobs1", Path(tmp) / "jobs2")
-        ok &= same
-        print(f"\nmain job on {parts[0]}: jobs 1 {r1['wall']:6.2f} s, jobs 2 {r2['wall']:6.2f} s "
-              f"wall; jobs2/jobs1 speed-up {r1['wall'] / r2['wall']:4.2f}x (target >= 1.8); "
-              f"CPU {r1['cpu']:5.2f} / {r2['cpu']:5.2f} s; outputs identical: {same} [{load()}]")
+    first = ROOT / "samples" / f"{parts[0]}.nc"
     ref = program_reference(first, machine)
     if a.smoke:
         ref = prefix(ref, 1.5)
