@@ -98,8 +98,8 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     from dataclasses import replace
 
     from postproc.config import load_machine
-    from postproc.evaluate.report import job_report, preload
-    from postproc.evaluate.spread import machine_spread, spread_baseline
+    from postproc.evaluate.report import Report, job_report, preload
+    from postproc.evaluate.spread import finish_spread, spread_baseline, start_spread
     from postproc.job import program_reference
     from postproc.nmpfp.compensate import compensate
     from postproc.outputs import check_writers
@@ -143,14 +143,22 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     t_nmpfp = time.perf_counter() - t0 - t_plan
     # queued before the spread's runs: the figure is drawn while they and the report run
     png = None if no_plot else figure_in_worker(comp, executor)
-    spread = machine_spread(comp, machine, executor, baseline)
-    report = replace(job_report(comp, machine, program_path, spread),
-                     compute_time_s={"front_end_and_planner": round(t_plan, 3),
-                                     "nmpfp": round(t_nmpfp, 3),
-                                     "spread": round(time.perf_counter() - t0 - t_plan
-                                                     - t_nmpfp, 3)})
+    runs = start_spread(comp, machine, executor, baseline)
+    # this process' share while the workers run the spread: the report's errors, then the
+    # writers' tables (write_job_outputs), and only then the spread's results
+    report = job_report(comp, machine, program_path)
 
-    return write_job_outputs(comp, machine, writers, out_dir, program_path, report,
+    def finished() -> Report:
+        t_spread = time.perf_counter()
+        return replace(report, spread=finish_spread(runs),
+                       compute_time_s={"front_end_and_planner": round(t_plan, 3),
+                                       "nmpfp": round(t_nmpfp, 3),
+                                       "report_and_tables": round(t_spread - t0 - t_plan
+                                                                  - t_nmpfp, 3),
+                                       "spread_wait": round(time.perf_counter() - t_spread,
+                                                            3)})
+
+    return write_job_outputs(comp, machine, writers, out_dir, program_path, finished,
                              inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0,
                              png=png)
 
@@ -178,7 +186,8 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
     with the report's producer); ``t0`` is the command's start (``time.perf_counter()``)
     for the total time in the summary; ``inputs`` are refused as output paths; ``extra``
     further producers of the same set (refine's history); ``png`` the figure's future
-    (:func:`figure_in_worker`), else it is drawn here.
+    (:func:`figure_in_worker`), else it is drawn here. ``report`` is the Report, or a
+    callable that finishes it, called once, after the writers have written their files.
     """
     from dataclasses import replace
 
@@ -188,6 +197,12 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
     from postproc.outputs import write_outputs
 
     stem = program_path.stem
+    made = []
+
+    def final():
+        if not made:
+            made.append(report() if callable(report) else report)
+        return made[0]
 
     def figure(folder: Path) -> list[Path]:
         path = folder / f"{stem}.report.png"
@@ -198,14 +213,14 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
         return [path]
 
     written = write_outputs(comp, machine, writers, out_dir, stem, program_path,
-                            extra=[report_producer(report, f"{stem}.report",
+                            extra=[report_producer(final, f"{stem}.report",
                                                    None if no_plot else figure),
                                    *extra],
                             inputs=inputs)
     if quiet:
         return ""
-    total = dict(report.compute_time_s, total=round(time.perf_counter() - t0, 3))
-    return (format_report(replace(report, compute_time_s=total), "text")
+    total = dict(final().compute_time_s, total=round(time.perf_counter() - t0, 3))
+    return (format_report(replace(final(), compute_time_s=total), "text")
             + "".join(f"wrote {p}\n" for p in written))
 
 

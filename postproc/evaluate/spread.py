@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -117,7 +118,8 @@ def spread_baseline(reference, machine: Machine, executor: cf.Executor | None = 
     and axis.
 
     They need no u_c, so the main job submits them before NMPFP: they keep busy the workers
-    that NMPFP's last chunks leave idle. Pass the result to :func:`machine_spread`.
+    that NMPFP's last chunks leave idle. Pass the result to :func:`machine_spread` or
+    :func:`start_spread`.
 
     Returns
     -------
@@ -149,15 +151,38 @@ def machine_spread(comp: Compensation, machine: Machine,
         Per scenario and axis the max |R − P| in µm without and with u_c, and per axis the
         nominal predicted max error.
     """
-    plants = spread_plants(machine)
+    return finish_spread(start_spread(comp, machine, executor, baseline))
+
+
+@dataclass(frozen=True)
+class SpreadRuns:
+    """The spread's runs, started (:func:`start_spread`); :func:`finish_spread` awaits them."""
+
+    plants: tuple
+    none: list
+    with_uc: list
+    nominal_um: dict
+    executor: cf.Executor | None
+
+
+def start_spread(comp: Compensation, machine: Machine, executor: cf.Executor | None = None,
+                 baseline: list | None = None) -> SpreadRuns:
+    """Start :func:`machine_spread`'s runs; this process is free until :func:`finish_spread`
+    (the main job writes its tables meanwhile). Same parameters as :func:`machine_spread`."""
     if baseline is None:
         baseline = spread_baseline(comp.reference, machine, executor)
-    with_uc = _gather(_start(_runs(comp.reference, machine, comp.u_c_V), executor))
-    none = _gather(baseline)
-    if isinstance(executor, cf.ProcessPoolExecutor):
+    with_uc = _start(_runs(comp.reference, machine, comp.u_c_V), executor)
+    return SpreadRuns(spread_plants(machine), baseline, with_uc, _max_um(comp.error_comp_um),
+                      executor)
+
+
+def finish_spread(runs: SpreadRuns) -> Spread:
+    """The :class:`Spread` of runs started by :func:`start_spread`, once they are done."""
+    with_uc, none = _gather(runs.with_uc), _gather(runs.none)
+    if isinstance(runs.executor, cf.ProcessPoolExecutor):
         # its feeder thread keeps the last task it pickled (a run's two columns) until it
         # pickles another: a task of nothing lets them go before the report is made
-        executor.submit(int).result()
+        runs.executor.submit(int).result()
     scenarios = tuple(SpreadScenario(plant.name, n, u)
-                      for plant, n, u in zip(plants, none, with_uc))
-    return Spread(nominal_um=_max_um(comp.error_comp_um), scenarios=scenarios)
+                      for plant, n, u in zip(runs.plants, none, with_uc))
+    return Spread(nominal_um=runs.nominal_um, scenarios=scenarios)
