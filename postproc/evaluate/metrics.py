@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from postproc.drive._numba import compiled
+
 AXES = ("X", "Y", "Z")
 
 #: Points projected at a time by :func:`contour_error_mm` (bounds its memory).
@@ -106,18 +108,9 @@ class _Polyline:
         if self.tree is None:
             return np.linalg.norm(p - v[0], axis=1)
         _, idx = self.tree.query(p, k=k)
-        idx = idx.reshape(len(p), k)
-        out = np.full(len(p), np.inf)
-        for seg_start in (idx - 1, idx):          # the segments before and after each vertex
-            s0 = np.clip(seg_start, 0, len(v) - 2)
-            a, b = v[s0], v[s0 + 1]
-            ab = b - a
-            ap = p[:, None, :] - a
-            denom = np.einsum("mkj,mkj->mk", ab, ab)
-            t = np.clip(np.einsum("mkj,mkj->mk", ap, ab) / np.where(denom > 0, denom, 1.0),
-                        0.0, 1.0)
-            d = np.linalg.norm(ap - t[..., None] * ab, axis=2)
-            out = np.minimum(out, d.min(axis=1))
+        out = np.empty(len(p))
+        _project_fast(np.ascontiguousarray(p), v, np.ascontiguousarray(
+            idx.reshape(len(p), k), dtype=np.int64), out)
         return out
 
 
@@ -142,3 +135,35 @@ def contour_summary(contour_um: np.ndarray) -> dict[str, float]:
     top = float(np.max(contour_um))
     contour_um **= 2                    # c ** 2 in place, bit for bit
     return {"max_um": top, "rms_um": float(np.sqrt(np.mean(contour_um)))}
+
+
+def _project_impl(p, v, idx, out) -> None:
+    """out[i]: the distance of point p[i] to the nearest of the segments before and after
+    each of its nearest vertices idx[i, :] of the polyline v (mm). Flat arrays: p (m, 3),
+    v (n, 3), idx (m, k) int64, out (m,). The compiled kernel is :data:`_project_fast`;
+    this is its slow reference (tests/evaluate/test_metrics.py)."""
+    n = v.shape[0]
+    for i in range(p.shape[0]):
+        best = np.inf
+        for c in range(idx.shape[1]):
+            for before in range(2):
+                s0 = min(max(idx[i, c] - before, 0), n - 2)
+                ab0 = v[s0 + 1, 0] - v[s0, 0]
+                ab1 = v[s0 + 1, 1] - v[s0, 1]
+                ab2 = v[s0 + 1, 2] - v[s0, 2]
+                ap0 = p[i, 0] - v[s0, 0]
+                ap1 = p[i, 1] - v[s0, 1]
+                ap2 = p[i, 2] - v[s0, 2]
+                denom = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+                t = (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / (denom if denom > 0 else 1.0)
+                t = min(max(t, 0.0), 1.0)
+                x0 = ap0 - t * ab0
+                x1 = ap1 - t * ab1
+                x2 = ap2 - t * ab2
+                d = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                if d < best:
+                    best = d
+        out[i] = best
+
+
+_project_fast = compiled(_project_impl)

@@ -79,3 +79,22 @@ def test_contour_of_tracking_errors_is_that_of_the_actual_positions_bit_for_bit(
     e = np.ones((4, 3)) * 1e3
     np.testing.assert_array_equal(next(metrics.contour_errors_of_tracking_um(one, [e])),
                                   np.full(4, np.sqrt(3.0) * 1e3))
+
+
+def test_compiled_projection_is_its_python_reference_bit_for_bit():
+    """The contour error's hot loop (metrics._project_fast) against the same source run as
+    Python, on points near a path with holds, a reversal and a degenerate segment."""
+    from postproc.evaluate import metrics
+
+    rng = np.random.default_rng(11)
+    v = np.cumsum(rng.normal(size=(300, 3)) * 0.01, axis=0)
+    v[150:] = v[150:][::-1]                         # the path doubles back on itself
+    v[40] = v[39]                                   # a zero-length segment
+    p = v[rng.integers(0, 300, 500)] + rng.normal(size=(500, 3)) * 0.003
+    line = metrics._Polyline(v, 8)
+    _, idx = line.tree.query(p, k=line.k)
+    fast, slow = np.empty(500), np.empty(500)
+    metrics._project_fast(p, line.v, idx.astype(np.int64), fast)
+    metrics._project_impl(p, line.v, idx.astype(np.int64), slow)
+    np.testing.assert_array_equal(fast, slow)
+    assert np.all(fast <= np.linalg.norm(p[:, None] - line.v[None], axis=2).min(axis=1))
