@@ -1,4 +1,4 @@
-"""Stay resident and run every ``postproc`` command without a fresh process's start-up.
+"""Stay resident, so that every later postproc command starts warm.
 
     postproc serve --machine M [--idle-timeout S]
 
