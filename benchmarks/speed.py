@@ -5,7 +5,8 @@ For each sample part:
 * **the whole command** as a user runs it, ``postproc PART --machine machines/mill.yaml``
   (a subprocess; wall time from its start to its exit): in a fresh process (``cold``,
   ``POSTPROC_NO_SERVER=1``) and through a ``postproc serve`` this benchmark starts
-  (``served``, :mod:`postproc.serve`), at the default ``--jobs`` and at ``--jobs 1``:
+  (``served``, :mod:`postproc.serve`), at the default ``--jobs`` and at ``--jobs 1``,
+  each the median of ``--repeat`` runs (3):
   wall / motion (issue 17's target: <= 0.1, i.e. 10x faster than the motion) and the
   served jobs 2 over jobs 1 speed-up (target >= 1.8), with whether their tables are the
   same bytes;
@@ -19,7 +20,8 @@ run, the NMPFP back ends on the first part (compensation only, jobs 1): clarabel
 cvxpy reference) over the default, piqp over the default, and the change of the max
 predicted error.
 
-    PYTHONPATH=. python benchmarks/speed.py [--parts fan,circle3d] [--jobs N] [--smoke | --hour]
+    PYTHONPATH=. python benchmarks/speed.py [--parts fan,circle3d] [--jobs N] [--repeat 3]
+                                            [--smoke | --hour]
 
 ``--smoke``: fan only, and the back ends on its first 1.5 s. ``--hour``: only the generated
 one-hour program (:mod:`long_program`), in this process, with the peak RSS of this process
@@ -124,8 +126,9 @@ def start_server(tmp: Path, env: dict) -> subprocess.Popen:
     return proc
 
 
-def commands(parts: list[str], jobs: int, tmp: Path) -> bool:
-    """The whole command on each part, cold and served; True if jobs 1 and N agree."""
+def commands(parts: list[str], jobs: int, tmp: Path, repeat: int) -> bool:
+    """The whole command on each part, cold and served, each the median of ``repeat``
+    runs; True if jobs 1 and N wrote the same tables."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env.pop("POSTPROC_NO_SERVER", None)
     cold = dict(env, POSTPROC_NO_SERVER="1")
@@ -139,15 +142,22 @@ def commands(parts: list[str], jobs: int, tmp: Path) -> bool:
         for name in parts:
             path = ROOT / "samples" / f"{name}.nc"
             motion = json.loads(_report(path, tmp, "cold", jobs, cold))["duration_s"]
-            w_cold = command(path, jobs, tmp / f"{name}.cold", cold)
-            w_srv = command(path, jobs, tmp / f"{name}.served", served)
-            w_srv1 = command(path, 1, tmp / f"{name}.served1", served)
+            # each the median of `repeat` runs, taken in turn (a shared machine's load moves)
+            walls = {"cold": [], "served": [], "served1": []}
+            for _ in range(repeat):
+                walls["cold"].append(command(path, jobs, tmp / f"{name}.cold", cold))
+                walls["served"].append(command(path, jobs, tmp / f"{name}.served", served))
+                walls["served1"].append(command(path, 1, tmp / f"{name}.served1", served))
+            w_cold, w_srv, w_srv1 = (float(np.median(walls[k]))
+                                     for k in ("cold", "served", "served1"))
             same = same_outputs(tmp / f"{name}.served", tmp / f"{name}.served1")
             ok &= same
+            spread = max(walls["served"]) - min(walls["served"])
             print(f"{name:12s} motion {motion:7.2f} s  cold {w_cold:6.2f} s = {w_cold / motion:5.3f}"
-                  f"  served {w_srv:6.2f} s = {w_srv / motion:5.3f}  served jobs 1 "
-                  f"{w_srv1:6.2f} s: jobs {jobs}/jobs 1 speed-up {w_srv1 / w_srv:4.2f}x "
-                  f"(target >= 1.8), tables identical: {same}  [{load()}]", flush=True)
+                  f"  served {w_srv:6.2f} s = {w_srv / motion:5.3f} (runs within {spread:4.2f} s)"
+                  f"  served jobs 1 {w_srv1:6.2f} s: jobs {jobs}/jobs 1 speed-up "
+                  f"{w_srv1 / w_srv:4.2f}x (target >= 1.8), tables identical: {same}  "
+                  f"[{load()}]", flush=True)
     finally:
         server.send_signal(signal.SIGTERM)
         server.wait(60)
@@ -190,6 +200,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default=",".join(PARTS), help="comma-separated sample names")
     ap.add_argument("--jobs", type=int, default=default_jobs())
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of each whole command; their median is printed")
     ap.add_argument("--smoke", action="store_true", help="fan only, short solver comparison")
     ap.add_argument("--hour", action="store_true", help="the generated one-hour program only")
     a = ap.parse_args()
@@ -202,7 +214,7 @@ def main() -> int:
           flush=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
-        ok &= commands(parts, a.jobs, Path(tmp))
+        ok &= commands(parts, a.jobs, Path(tmp), 1 if a.smoke else a.repeat)
         print("\nthe main job in this process:")
         for name in parts:
             r = main_job(ROOT / "samples" / f"{name}.nc", a.jobs, Path(tmp) / name)
