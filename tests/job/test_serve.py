@@ -210,3 +210,16 @@ def test_an_idle_server_stops_and_removes_its_socket(root, tmp_path):
     # and with no server a command runs on its own
     r = _cli(root, sock, ["moves", str(root / "samples" / "fan.nc")], tmp_path)
     assert r.returncode == 0 and r.stderr == ""
+
+
+def test_a_server_refuses_a_bad_machine_file_and_an_open_folder(root, tmp_path):
+    sock = tmp_path / "s" / "serve.sock"
+    r = _cli(root, sock, ["serve", "--machine", str(tmp_path / "nope.yaml")], tmp_path)
+    assert r.returncode == 2 and "nope.yaml" in r.stderr and "Traceback" not in r.stderr
+    assert not sock.exists()
+    (tmp_path / "open").mkdir(mode=0o755)
+    (tmp_path / "open").chmod(0o755)
+    r = _cli(root, tmp_path / "open" / "serve.sock",
+             ["serve", "--machine", str(root / "machines" / "mill.yaml")], tmp_path)
+    assert r.returncode == 2 and "mode 0700" in r.stderr
+    assert not (tmp_path / "open" / "serve.sock").exists()
