@@ -368,6 +368,7 @@ def serve(path: Path, idle_timeout_s: float | None = None, log=None) -> int:
         os.set_blocking(fd, False)
     stop: list[int] = []
     children: dict[int, socket.socket] = {}      # pid -> its client's connection
+    orphans: set[int] = set()                    # commands whose client went away
 
     def on_signal(signum, frame) -> None:
         stop.append(signum)
@@ -387,8 +388,8 @@ def serve(path: Path, idle_timeout_s: float | None = None, log=None) -> int:
                 if timeout <= 0.0:
                     log("idle: stopping")
                     break
-            ready, _, _ = select.select([listener, wake_r, *children.values()], [], [],
-                                        timeout)
+            watched = [c for p, c in children.items() if p not in orphans]
+            ready, _, _ = select.select([listener, wake_r, *watched], [], [], timeout)
             if wake_r in ready:
                 try:
                     while os.read(wake_r, 512):
@@ -398,11 +399,14 @@ def serve(path: Path, idle_timeout_s: float | None = None, log=None) -> int:
             _reap(children, log)
             for pid, conn in list(children.items()):
                 if conn in ready and not _alive(conn):
-                    # its client went away (it sends nothing after its request): stop it
+                    # its client went away (it sends nothing after its request): stop it,
+                    # once (a second SIGTERM would meet the command's clean-up)
+                    orphans.add(pid)
                     try:
                         os.kill(pid, signal.SIGTERM)
                     except ProcessLookupError:
                         pass
+            orphans &= children.keys()
             if listener in ready:
                 last_active = time.monotonic()
                 if _accept(listener, own, children, [listener, wake_r, wake_w], log):

@@ -170,7 +170,7 @@ def test_a_killed_client_stops_its_command(server, root):
                              str(root / "samples" / "pocket.nc"), "--machine",
                              str(root / "machines" / "mill.yaml"), "-o", str(work / "killed")],
                             cwd=work, env=_env(root, sock), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=(work / "killed.err").open("w"))
     pid = _wait_command(log, n + 1).split(":")[0].split()[-1]
     time.sleep(0.3)
     proc.kill()
@@ -180,6 +180,9 @@ def test_a_killed_client_stops_its_command(server, root):
         assert time.monotonic() < deadline, log.read_text()
         time.sleep(0.05)
     assert not (work / "killed").exists() or not any((work / "killed").iterdir())
+    # the command's own stderr (the client's file): one SIGTERM, one clean stop
+    err = (work / "killed.err").read_text()
+    assert err.count("SIGTERM received") == 1 and "after the command finished" not in err
 
 
 def test_a_client_of_other_code_runs_the_command_itself(server, root):
