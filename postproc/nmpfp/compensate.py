@@ -609,6 +609,28 @@ def _run_chains(tasks: list, models, cfg: NmpfpConfig, R: np.ndarray, x0, execut
     return results, resolved
 
 
+#: Whether this process has the optimiser's compiled kernels (:func:`load_kernels`); forked
+#: workers inherit it with them.
+_KERNELS_LOADED = [False]
+
+
+def load_kernels(model: AxisModel, cfg: NmpfpConfig, solver: str = DEFAULT_SOLVER) -> None:
+    """Load the optimiser's compiled kernels into this process, once: by solving a short
+    made-up chunk (a 2 mm move at 20 mm/s and a rest) with ``model`` and ``cfg``.
+
+    A local pool forks its workers at its first task: made before, they start with the
+    kernels, where each would otherwise load numba's cache itself (about 0.25 s a worker,
+    while this process loads them again for the nominal predictions). The chunk's result is
+    not used.
+    """
+    if _KERNELS_LOADED[0]:
+        return
+    n = cfg.n_p + cfg.n_apply
+    R_mm = np.concatenate([np.zeros(n), np.linspace(0.0, 2.0, 101), np.full(2 * n, 2.0)])
+    solve_chunk(model, cfg, R_mm, solver, ramp_end=True)
+    _KERNELS_LOADED[0] = True
+
+
 def compensate(reference: Reference, machine: Machine, *,
                executor: cf.Executor | None = None, jobs: int = 1, solver: str = DEFAULT_SOLVER,
                progress: Callable[[int, int], None] | None = None,
@@ -691,6 +713,8 @@ def compensate(reference: Reference, machine: Machine, *,
     own = None
     if executor is None and jobs > 1:
         own = executor = cf.ProcessPoolExecutor(max_workers=jobs)
+    if isinstance(executor, cf.ProcessPoolExecutor):
+        load_kernels(models[0], cfg, solver)
     try:
         if ahead:
             results = _run_independent(tasks, executor, progress, on_idle)

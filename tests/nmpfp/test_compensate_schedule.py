@@ -135,3 +135,27 @@ def test_on_idle_is_called_once_when_a_worker_has_nothing_to_do():
         # three chains and one later chunk from rest leave most of 8 workers idle
         compensate(ref, MACHINE, executor=ex, jobs=8, on_idle=lambda: seen.append("pool"))
     assert seen == ["pool"]
+
+
+def test_kernels_are_loaded_once_before_a_local_pool_forks(monkeypatch):
+    """compensate() on a local pool first loads the kernels here (its workers are forked
+    at the first task and inherit them), once per process; the results are unchanged."""
+    ref = _starts_after_rests(2)
+    monkeypatch.setattr(comp_mod, "_KERNELS_LOADED", [False])
+    solved = []
+    real = comp_mod.solve_chunk
+
+    def spy(model, cfg, R_mm, solver, *a, **k):
+        solved.append(R_mm.shape[0])
+        return real(model, cfg, R_mm, solver, *a, **k)
+
+    monkeypatch.setattr(comp_mod, "solve_chunk", spy)
+    with cf.ProcessPoolExecutor(2) as pool:
+        with_pool = compensate(ref, MACHINE, executor=pool, jobs=2)
+        assert comp_mod._KERNELS_LOADED[0] and len(solved) == 1    # the made-up chunk here
+        compensate(ref, MACHINE, executor=pool, jobs=2)
+        assert len(solved) == 1                                     # not again
+    alone = compensate(ref, MACHINE)
+    chunks = sum(len(split_at_rests(ref.position_mm[:, j], MACHINE.nmpfp)) for j in range(3))
+    assert len(solved) == 1 + chunks    # jobs 1 solves every chunk here, and loads nothing
+    np.testing.assert_array_equal(with_pool.u_c_V, alone.u_c_V)
