@@ -163,33 +163,41 @@ def forward(argv: list[str]) -> int | None:
     with sock:
         request = {"fingerprint": fingerprint(), "argv": list(argv), "cwd": os.getcwd(),
                    "env": dict(os.environ), "umask": _umask()}
-        try:
-            socket.send_fds(sock, [_frame(request)], [0, 1, 2])
-            answer = _read_frame(sock)
-        except OSError:
-            answer = None
-        if answer is None or "refused" in answer:
-            if answer is not None:
-                print(f"postproc: the server at {path} {answer['refused']}; running here",
-                      file=sys.stderr)
-            return None
-        pgid = int(answer["pid"])
-        previous = {}
+        child: list[int] = []           # the command's process group, once the server says
+        early: list[int] = []           # signals that came before it did
 
         def pass_on(signum, frame) -> None:
+            if not child:
+                early.append(signum)
+                return
             # as a terminal sends them (Ctrl-C, Ctrl-backslash, hang-up): to its group;
             # SIGTERM, as `kill PID` sends it: to the command alone
             try:
                 if signum == signal.SIGTERM:
-                    os.kill(pgid, signum)
+                    os.kill(child[0], signum)
                 else:
-                    os.killpg(pgid, signum)
+                    os.killpg(child[0], signum)
             except ProcessLookupError:
                 pass
 
-        for s in FORWARDED_SIGNALS:
-            previous[s] = signal.signal(s, pass_on)
+        previous = {s: signal.signal(s, pass_on) for s in FORWARDED_SIGNALS}
         try:
+            try:
+                socket.send_fds(sock, [_frame(request)], [0, 1, 2])
+                answer = _read_frame(sock)
+            except OSError:
+                answer = None
+            if answer is None or "refused" in answer:
+                if early:               # stopped before anything ran
+                    print("postproc: interrupted", file=sys.stderr)
+                    return 128 + early[0]
+                if answer is not None:
+                    print(f"postproc: the server at {path} {answer['refused']}; running "
+                          "here", file=sys.stderr)
+                return None
+            child.append(int(answer["pid"]))
+            for signum in early:
+                pass_on(signum, None)
             try:
                 end = _read_frame(sock)
             except OSError:
@@ -245,6 +253,13 @@ def warm_up(machine_path: Path) -> float:
         program.write_text(WARM_UP_PROGRAM)
         run_job(program, machine_path, None, Path(tmp) / "out", executor=None, jobs=1,
                 quiet=True)
+    # and what a command's pool would otherwise load before forking its workers
+    from postproc.config import load_machine
+    from postproc.drive.model import machine_models
+    from postproc.nmpfp.compensate import load_kernels
+
+    machine = load_machine(machine_path)
+    load_kernels(machine_models(machine)[0], machine.nmpfp)
     return time.perf_counter() - t0
 
 
