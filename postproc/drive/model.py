@@ -232,16 +232,45 @@ def simulate_axis(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray | None =
     -------
     AxisResponse
     """
-    R = np.ascontiguousarray(R_mm, dtype=float)
-    n = R.shape[0]
-    uc = np.zeros(n) if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)
-    if uc.shape != (n,):
-        raise ValueError(f"u_c_V has shape {uc.shape}, expected ({n},)")
-    x = initial_state(R[0]) if x0 is None else np.asarray(x0, dtype=float)
-    fp = model.friction_tuple if friction else None
-    z = np.empty(n) if step.state_width(fp) == 5 else None
+    R, uc, x, fp = _axis_inputs(model, R_mm, u_c_V, friction, x0)
+    z = np.empty(R.shape[0]) if step.state_width(fp) == 5 else None
     P, w, u, d, q = step.simulate(model.packed, fp, R, uc, x, z)
     return AxisResponse(position_mm=P, omega_rad_s=w, u_V=u, friction_V=d, q_V=q, bristle_mm=z)
+
+
+def simulate_axis_position(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray | None = None,
+                           *, friction: bool = True, x0: np.ndarray | None = None,
+                           out: np.ndarray | None = None) -> np.ndarray:
+    """``simulate_axis(...).position_mm``, bit for bit, without the rest of the response.
+
+    One (N,) array where :func:`simulate_axis` makes five (and an (N,) of zeros without
+    u_c): for the callers that keep the position only.
+
+    Parameters
+    ----------
+    model, R_mm, u_c_V, friction, x0
+        As in :func:`simulate_axis`.
+    out : (N,) float64 contiguous array, optional, written
+        Receives P(k); a new array if None.
+
+    Returns
+    -------
+    (N,) ndarray
+        P(k), mm.
+    """
+    R, uc, x, fp = _axis_inputs(model, R_mm, u_c_V, friction, x0)
+    return step.simulate_position(model.packed, fp, R, uc, x, out)
+
+
+def _axis_inputs(model: AxisModel, R_mm, u_c_V, friction: bool, x0):
+    """(R, u_c or None, x0, friction tuple or None) of a run of :func:`simulate_axis`."""
+    R = np.ascontiguousarray(R_mm, dtype=float)
+    n = R.shape[0]
+    uc = None if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)
+    if uc is not None and uc.shape != (n,):
+        raise ValueError(f"u_c_V has shape {uc.shape}, expected ({n},)")
+    x = initial_state(R[0]) if x0 is None else np.asarray(x0, dtype=float)
+    return R, uc, x, model.friction_tuple if friction else None
 
 
 @dataclass(frozen=True)

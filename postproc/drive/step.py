@@ -139,22 +139,28 @@ def tangent_advance(S, sp, sw, sq, dv):
             a20 * sp + a21 * sw + a22 * sq)
 
 
-def _simulate_impl(S, fp, friction, R, uc, x0, P_out, w_out, u_out, d_out, q_out, z_out):
+def _simulate_impl(S, fp, friction, R, uc, has_uc, x0, full, P_out, w_out, u_out, d_out,
+                   q_out, z_out):
+    # has_uc False: u_c = 0 (uc is not read); full False: only P_out (and nothing of z_out)
+    # is written, the other outputs may be of any length: the same arithmetic either way
     x_p, x_w, x_q, x_r = x0[0], x0[1], x0[2], x0[3]
     presl = friction and presliding(fp)
     x_z = x0[4] if presl else 0.0
     for k in range(R.shape[0]):
         r = R[k]
-        u, dk, n_p, n_w, n_q = step(S, fp, friction, x_p, x_w, x_q, x_r, r, uc[k])
+        c = uc[k] if has_uc else 0.0
+        u, dk, n_p, n_w, n_q = step(S, fp, friction, x_p, x_w, x_q, x_r, r, c)
         if presl:
-            dp, x_z, _, _ = creep(x_w, u + uc[k], dk, x_z, fp)
+            dp, x_z, _, _ = creep(x_w, u + c, dk, x_z, fp)
             n_p += dp
-            z_out[k] = x_z
+            if full:
+                z_out[k] = x_z
         P_out[k] = x_p
-        w_out[k] = x_w
-        u_out[k] = u
-        d_out[k] = dk
-        q_out[k] = n_q
+        if full:
+            w_out[k] = x_w
+            u_out[k] = u
+            d_out[k] = dk
+            q_out[k] = n_q
         x_p, x_w, x_q, x_r = n_p, n_w, n_q, r
 
 
@@ -187,7 +193,7 @@ def at_rest_state(M: np.ndarray, fp, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.ndarray,
+def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.ndarray | None,
              x0: np.ndarray, z_out: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """Run the closed loop of eq. (6) with friction (7) over a whole reference.
 
@@ -197,8 +203,10 @@ def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.
         Packed model, :func:`pack_matrices`.
     fp : tuple or None
         Friction parameters; None for the friction-free system of eq. (9).
-    R, uc : (N,) arrays
-        Reference (mm) and compensation (V).
+    R : (N,) array
+        Reference (mm).
+    uc : (N,) array or None
+        Compensation (V); None: zero.
     x0 : (4,) or (5,) array
         State [P(0), ω(0), q(-1), R(-1)] (and z(0) with pre-sliding; a 4-entry state gets
         :func:`at_rest_state`'s bristle).
@@ -210,12 +218,9 @@ def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.
     P, omega, u, d, q : (N,) arrays
         P(k), ω(k), controller output u(k), friction d(k), integrator q(k).
     """
-    R = np.ascontiguousarray(R, dtype=float)
-    uc = np.ascontiguousarray(uc, dtype=float)
+    R, uc, fpa, x = _run_inputs(M, fp, R, uc, x0)
     n = R.shape[0]
     out = tuple(np.empty(n) for _ in range(5))
-    fpa = _NO_FRICTION if fp is None else np.asarray(fp, dtype=float)
-    x = np.asarray(x0, dtype=float) if fp is None else at_rest_state(M, fpa, x0)
     if fp is None or state_width(fpa) == 4:
         z = _NO_Z
     elif z_out is None:
@@ -224,8 +229,54 @@ def simulate(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray, uc: np.
         raise ValueError(f"z_out has shape {z_out.shape}, expected ({n},)")
     else:
         z = z_out
-    _simulate_fast(step_coefficients(M), fpa, fp is not None, R, uc, x, *out, z)
+    _simulate_fast(step_coefficients(M), fpa, fp is not None, R, _NO_Z if uc is None else uc,
+                   uc is not None, x, True, *out, z)
     return out
+
+
+def simulate_position(M: np.ndarray, fp: tuple[float, ...] | None, R: np.ndarray,
+                      uc: np.ndarray | None, x0: np.ndarray,
+                      out: np.ndarray | None = None) -> np.ndarray:
+    """P(k) of :func:`simulate`'s run, bit for bit, and nothing else of it.
+
+    The same compiled loop, told to write the position only: one (N,) array where
+    :func:`simulate` makes five (a one-hour program at 1 kHz: 30 MB instead of 150 MB),
+    for the callers that keep only the position.
+
+    Parameters
+    ----------
+    M, fp, R, uc, x0
+        As in :func:`simulate`.
+    out : (N,) float64 array, optional, written
+        Receives P; a new array if None.
+
+    Returns
+    -------
+    (N,) ndarray
+        P(k), mm (``out`` if given).
+    """
+    R, uc, fpa, x = _run_inputs(M, fp, R, uc, x0)
+    n = R.shape[0]
+    if out is None:
+        out = np.empty(n)
+    elif out.shape != (n,) or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a contiguous float64 ({n},) array, got "
+                         f"{out.dtype} {out.shape}")
+    _simulate_fast(step_coefficients(M), fpa, fp is not None, R, _NO_Z if uc is None else uc,
+                   uc is not None, x, False, out, _NO_Z, _NO_Z, _NO_Z, _NO_Z, _NO_Z)
+    return out
+
+
+def _run_inputs(M, fp, R, uc, x0):
+    """The checked, contiguous inputs of the compiled loop: (R, uc or None, fp array, x0)."""
+    R = np.ascontiguousarray(R, dtype=float)
+    if uc is not None:
+        uc = np.ascontiguousarray(uc, dtype=float)
+        if uc.shape != R.shape:
+            raise ValueError(f"u_c has shape {uc.shape}, expected {R.shape}")
+    fpa = _NO_FRICTION if fp is None else np.asarray(fp, dtype=float)
+    x = np.asarray(x0, dtype=float) if fp is None else at_rest_state(M, fpa, x0)
+    return R, uc, fpa, x
 
 
 _NO_Z = np.zeros(1)

@@ -317,7 +317,7 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
     """
     from postproc.nmpfp.compensate import compensate, start_states
     from postproc.nmpfp.qp import DEFAULT_SOLVER
-    from postproc.drive.model import machine_models, simulate, simulate_axis
+    from postproc.drive.model import machine_models, simulate, simulate_axis_position
     from postproc.writers.linuxcnc import options
 
     if du_max_V is None or lag_share is None:
@@ -348,7 +348,7 @@ def compensate_segments(cref: ControllerReference, machine: Machine, *, jobs: in
             # the cost's target P* − o with o = s·(P* − R), P* of the segment from rest
             Rs = R[a:b]
             offset = lag_share * np.stack(
-                [simulate_axis(m, Rs[:, j], friction=False).position_mm - Rs[:, j]
+                [simulate_axis_position(m, Rs[:, j], friction=False) - Rs[:, j]
                  for j, m in enumerate(models)], axis=1)
         c = compensate(sub, machine, executor=executor, jobs=jobs, progress=progress, x0=x0,
                        solver=solver or DEFAULT_SOLVER, target_offset_mm=offset)

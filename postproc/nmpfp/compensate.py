@@ -61,7 +61,8 @@ from postproc.errors import SolverError
 from postproc.config import Machine, NmpfpConfig
 from postproc.drive import step
 from postproc.drive.friction import sticking, stribeck_scalar
-from postproc.drive.model import AxisModel, initial_state, machine_models, simulate_axis
+from postproc.drive.model import (AxisModel, initial_state, machine_models, simulate_axis,
+                                  simulate_axis_position)
 from postproc.nmpfp.predict import Predictor, cost_models
 from postproc.nmpfp.qp import DEFAULT_SOLVER, SOLVERS, make_qp
 
@@ -718,7 +719,9 @@ def compensate(reference: Reference, machine: Machine, *,
     for j, m in enumerate(models):
         pred = Predictor.from_model(m, cfg)
         xn = None if x0 is None else x0[j][pred.nominal]
-        ideal = simulate_axis(m, R[:, j], friction=False).position_mm
+        Rj = np.ascontiguousarray(R[:, j])
+        # positions only (simulate_axis_position): an hour's (N,) arrays are 30 MB each
+        ideal = simulate_axis_position(m, Rj, friction=False)
         if ahead:
             # the plan takes every long rest to end in the nominal scenario's state (the
             # rigid stick's wound-up integrator is not what a creeping drive keeps): the
@@ -726,23 +729,25 @@ def compensate(reference: Reference, machine: Machine, *,
             nom = _nominal_scenario(scen) * pred.n_models + pred.nominal
             starts = [(s, e, xn if s == 0 else t[7][nom]) for (s, e), t in
                       zip(split_at_rests(R[:, j], cfg), [t for t in tasks if t[4] == j])]
-        # one prediction at a time, reduced at once: an hour's (N,) arrays are 30 MB each
+        # one prediction at a time, reduced at once, in place
         for err, ed, u in ((err_none, ed_none, None), (err_comp, ed_comp, u_c[:, j])):
+            u = None if u is None else np.ascontiguousarray(u)
             if ahead:
                 p = np.empty(n)
                 for s, e, xs in starts:
-                    p[s:e] = simulate_axis(m, R[s:e, j], None if u is None else u[s:e],
-                                           x0=xs).position_mm
+                    simulate_axis_position(m, Rj[s:e], None if u is None else u[s:e], x0=xs,
+                                           out=p[s:e])
             else:
-                p = simulate_axis(m, R[:, j], u, x0=xn).position_mm
-            d = R[:, j] - p
-            d *= 1e3
-            err[:, j] = d
-            np.subtract(p, ideal, out=d)
-            d *= 1e3
-            ed[j] = np.max(np.abs(d, out=d))
-            del p, d
-        del ideal
+                p = simulate_axis_position(m, Rj, u, x0=xn)
+            del u
+            e_j = err[:, j]
+            np.subtract(Rj, p, out=e_j)
+            e_j *= 1e3
+            np.subtract(p, ideal, out=p)
+            p *= 1e3
+            ed[j] = np.max(np.abs(p, out=p))
+            del p, e_j
+        del ideal, Rj
     if not np.all(np.isfinite(u_c)) or not np.all(np.isfinite(err_comp)):
         raise SolverError("NMPFP produced a non-finite compensation")  # never expected
     stats = _stats(results, models, wall, n, reference.sample_period_s, solver, err_none,

@@ -73,7 +73,7 @@ import numpy as np
 
 from postproc.canon import Compensation, Reference
 from postproc.config import AXIS_NAMES, Machine
-from postproc.drive.model import AxisModel, machine_models, simulate_axis
+from postproc.drive.model import AxisModel, machine_models, simulate_axis_position
 from postproc.errors import InputError
 from postproc.refine.align import AlignedRun
 from postproc.refine.history import MIN_FRACTION, History
@@ -203,7 +203,7 @@ def impulse_response_mm_per_V(model: AxisModel, n: int = IMPULSE_SAMPLES) -> np.
     """P(k) of the friction-free closed loop (eq. 9) after u_c = 1 V at k = 0 only, (n,) mm/V."""
     imp = np.zeros(n)
     imp[0] = 1.0
-    return simulate_axis(model, np.zeros(n), imp, friction=False).position_mm
+    return simulate_axis_position(model, np.zeros(n), imp, friction=False)
 
 
 def rate_limited(u_V: np.ndarray, du_max_V: float) -> np.ndarray:
@@ -272,7 +272,7 @@ def learning_step(model: AxisModel, error_mm: np.ndarray, gain: float, Ts_s: flo
 
 def linear_response_mm(model: AxisModel, du_V: np.ndarray) -> np.ndarray:
     """H·Δu: the friction-free loop's position change for a change of u_c, (N,) mm."""
-    return simulate_axis(model, np.zeros(du_V.shape[0]), du_V, friction=False).position_mm
+    return simulate_axis_position(model, np.zeros(du_V.shape[0]), du_V, friction=False)
 
 
 def refine(reference: Reference, machine: Machine, runs: Sequence[AlignedRun],
@@ -532,11 +532,11 @@ def _model_update(reference, machine, runs, models, axes, gains, cut, solver, ex
         m = models[j]
         model_old[:, j] = 0.0
         for r in runs:
-            pm = simulate_axis(m, R[:, j], r.uc_V[:, j]).position_mm
+            pm = simulate_axis_position(m, R[:, j], r.uc_V[:, j])
             model_old[:, j] += pm / len(runs)
             d[:, j] += (r.meas_mm[:, j] - pm) / len(runs)
         d[:, j] = zero_phase_lowpass(d[:, j], cut[j], Ts)
-        ideal = simulate_axis(m, R[:, j], friction=False).position_mm          # P*, eq. (9)
+        ideal = simulate_axis_position(m, R[:, j], friction=False)          # P*, eq. (9)
         # the target moved to P_m(u_j) + γ·(R − P_j): model_old + γ(R − model_old − d)
         offset[:, j] = ideal - gains[j] * R[:, j] - (1.0 - gains[j]) * model_old[:, j] \
             + gains[j] * d[:, j]
@@ -551,7 +551,7 @@ def _model_update(reference, machine, runs, models, axes, gains, cut, solver, ex
     for j in np.flatnonzero(axes):
         m = models[j]
         u = comp.u_c_V[:, j]
-        rest = R[:, j] - (simulate_axis(m, R[:, j], u).position_mm + d[:, j])
+        rest = R[:, j] - (simulate_axis_position(m, R[:, j], u) + d[:, j])
         # what the stick model cannot see: one linear step on what is still predicted
         u_lin = rate_limited(u + learning_step(m, rest, gains[j], Ts, cut[j]), du_max)
         rest_lin = rest - linear_response_mm(m, u_lin - u)
@@ -573,8 +573,8 @@ def nominal_compensation(reference: Reference, machine: Machine, u_c_V: np.ndarr
     err_comp = np.empty_like(R)
     axes = {}
     for j, m in enumerate(machine_models(machine)):
-        err_none[:, j] = (R[:, j] - simulate_axis(m, R[:, j]).position_mm) * 1e3
-        err_comp[:, j] = (R[:, j] - simulate_axis(m, R[:, j], u_c_V[:, j]).position_mm) * 1e3
+        err_none[:, j] = (R[:, j] - simulate_axis_position(m, R[:, j])) * 1e3
+        err_comp[:, j] = (R[:, j] - simulate_axis_position(m, R[:, j], u_c_V[:, j])) * 1e3
         du = np.abs(np.diff(u_c_V[:, j]))
         axes[m.name] = {"error_none_max_um": float(np.abs(err_none[:, j]).max()),
                         "error_comp_max_um": float(np.abs(err_comp[:, j]).max()),

@@ -11,7 +11,8 @@ from dataclasses import replace
 from postproc.drive import step
 from postproc.drive.friction import (friction_tuple, stick_gain, stribeck, stribeck_derivatives,
                                      stribeck_scalar)
-from postproc.drive.model import axis_model, initial_state, simulate_axis, zoh
+from postproc.drive.model import (axis_model, initial_state, simulate_axis,
+                                  simulate_axis_position, zoh)
 
 TS = 0.001
 
@@ -187,6 +188,35 @@ def test_compiled_loop_is_the_python_step_bit_for_bit(mill, friction):
     np.testing.assert_array_equal(r.position_mm, P)
     np.testing.assert_array_equal(r.friction_V, d)
     assert np.any(d != 0.0) == friction
+
+
+@pytest.mark.parametrize("friction", [True, False])
+@pytest.mark.parametrize("travel_um", [0.0, 2.0])
+def test_position_only_run_is_the_full_run_bit_for_bit(mill, friction, travel_um):
+    """simulate_axis_position: the compiled loop told to write P only gives P of the full
+    run and of the Python step, without u_c or with it, from rest or from a moving state."""
+    a = mill.axis("Z")
+    m = axis_model(replace(a, friction=replace(a.friction, presliding_um=travel_um)), TS)
+    R = reversal()
+    uc = 0.05 * np.sin(np.arange(len(R)) * 0.01)
+    for u in (None, uc):
+        P = simulate_axis_position(m, R, u, friction=friction)
+        np.testing.assert_array_equal(P, simulate_axis(m, R, u, friction=friction).position_mm)
+        if travel_um == 0.0:
+            ref, _ = python_simulate(m, R, np.zeros(len(R)) if u is None else u, friction)
+            np.testing.assert_array_equal(P, ref)
+    x0 = np.array([R[700] - 0.01, 3.0, 0.2, R[699]])
+    full = simulate_axis(m, R[700:], uc[700:], friction=friction, x0=x0).position_mm
+    out = np.full(len(R), np.nan)
+    got = simulate_axis_position(m, R[700:], uc[700:], friction=friction, x0=x0,
+                                 out=out[700:])
+    assert got.base is out
+    np.testing.assert_array_equal(out[700:], full)
+    assert np.isnan(out[:700]).all()
+    with pytest.raises(ValueError, match="out must be"):
+        simulate_axis_position(m, R, out=np.empty(len(R) - 1))
+    with pytest.raises(ValueError, match="u_c_V has shape"):
+        simulate_axis_position(m, R, uc[1:])
 
 
 def test_optimiser_rollout_uses_the_drive_derivative(mill):
