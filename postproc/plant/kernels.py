@@ -329,18 +329,23 @@ def run_axis(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
 
 
 def _run_axis_impl(S, ts_rg, mech, fp, s0, s1, s2, ks, al, meas, R, uc_ff, dist, noise,
-                   P, w, z, xt, Pt_o, Pm_o, w_o, u_o, uc_o, ua_o, d_o, meas_o):
+                   inputs, full, P, w, z, xt, Pt_o, Pm_o, w_o, u_o, uc_o, ua_o, d_o, meas_o):
     # run_axis without an online compensator, on flat arrays: the same statements in the
-    # same order (the Python loop is the reference, tests/plant/test_plant_kernels.py)
+    # same order (the Python loop is the reference, tests/plant/test_plant_kernels.py).
+    # inputs = (has u_c, has load, has noise): an absent one is 0.0 and its array is not
+    # read. full False: nothing is written, the outputs may be of any length. Returns
+    # max |R(k) - P_table(k)| (mm) as np.max(np.abs(R - Pt_o)) gives it: a NaN stays.
+    has_uc, has_dist, has_noise = inputs
     res, table_fb, vel_enc, lim, lsb, n_delay = meas
     x_q = 0.0
     x_r = R[0]
     prev_enc = 0.0
     have_enc = False
     ua_prev = 0.0
+    top = -np.inf
     for k in range(R.shape[0]):
         r = R[k]
-        nk = noise[k]
+        nk = noise[k] if has_noise else 0.0
         pf = _quantized((xt if table_fb else P) + nk, res)
         if vel_enc:
             pe = _quantized(P + nk, res)
@@ -352,19 +357,25 @@ def _run_axis_impl(S, ts_rg, mech, fp, s0, s1, s2, ks, al, meas, R, uc_ff, dist,
         u = control(S, pf, wm, x_q, x_r, r)
         x_q = integrator(S, pf, wm, x_q, x_r, r)
         x_r = r
-        c = uc_ff[k]
+        c = uc_ff[k] if has_uc else 0.0
         ua = _dac(u + c, lim, lsb)
-        Pt_o[k] = xt
-        Pm_o[k] = P
-        w_o[k] = w
-        u_o[k] = u
-        uc_o[k] = c
-        ua_o[k] = ua
-        meas_o[k] = pf
-        P, w, xt, d = _period(P, w, z, xt, ua, dist[k], ua_prev, n_delay, mech, fp, s0, s1, s2,
-                              ks, al)
+        e = abs(r - xt)
+        if e > top or e != e:
+            top = e
+        if full:
+            Pt_o[k] = xt
+            Pm_o[k] = P
+            w_o[k] = w
+            u_o[k] = u
+            uc_o[k] = c
+            ua_o[k] = ua
+            meas_o[k] = pf
+        P, w, xt, d = _period(P, w, z, xt, ua, dist[k] if has_dist else 0.0, ua_prev, n_delay,
+                              mech, fp, s0, s1, s2, ks, al)
         ua_prev = ua
-        d_o[k] = d
+        if full:
+            d_o[k] = d
+    return top
 
 
 _run_axis_fast = compiled(_run_axis_impl)
@@ -386,8 +397,42 @@ def run_axis_compiled(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.
     out = tuple(np.empty(n) for _ in range(8))
     if n == 0:
         return out
+    _run_compiled(ctrl, mech, fric, meas, R, uc_ff, dist, noise, state0, out)
+    return out
+
+
+def max_error_compiled(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.ndarray,
+                       uc_ff: np.ndarray | None, dist: np.ndarray | None,
+                       noise: np.ndarray | None, state0: tuple[float, float, float, float]
+                       ) -> float:
+    """max |R(k) − P_table(k)| (mm) of :func:`run_axis_compiled`'s run, reduced in the loop.
+
+    The same compiled loop, writing no output: ``np.max(np.abs(R - P_table))`` of the
+    run bit for bit (a NaN included), without its eight (N,) outputs (a one-hour program
+    at 1 kHz: 240 MB). ``uc_ff``, ``dist`` and ``noise`` may be None for zeros (no
+    array is made for them).
+
+    Parameters
+    ----------
+    ctrl, mech, fric, meas, R, state0
+        As in :func:`run_axis`.
+    uc_ff, dist, noise : (N,) arrays or None
+        Feedforward compensation (V), load (V), measurement noise (mm); None: zero.
+
+    Returns
+    -------
+    float
+        The largest |R − P_table|, mm.
+    """
+    if R.shape[0] == 0:
+        raise ValueError("max_error_compiled: an empty reference has no max error")
+    return _run_compiled(ctrl, mech, fric, meas, R, uc_ff, dist, noise, state0, None)
+
+
+def _run_compiled(ctrl, mech, fric, meas, R, uc_ff, dist, noise, state0, out) -> float:
+    """Call the compiled loop with its arguments of fixed types (one specialisation for
+    every plant); ``out``: the eight outputs to write, or None for none."""
     S, ts_rg = ctrl
-    # fixed argument types: one compiled (and cached) specialisation for every plant
     mech_f = (int(mech[0]), int(mech[1]), *(float(v) for v in mech[2:]))
     fp, s0, s1, s2, ks, al = _friction_parts(mech, fric)
     res, table_fb, vel_enc, lim, lsb, n_delay = meas
@@ -395,9 +440,18 @@ def run_axis_compiled(ctrl: tuple, mech: tuple, fric: tuple, meas: tuple, R: np.
     P, w, z, xt = state0
     z_arr = (np.array(z, dtype=float) if mech_f[0] == MAXWELL_SLIP
              else np.array([float(z)]))
-    arr = [np.ascontiguousarray(a, dtype=float) for a in (R, uc_ff, dist, noise)]
-    _run_axis_fast(tuple(tuple(float(v) for v in row) for row in S), float(ts_rg), mech_f,
-                   tuple(float(v) for v in fp), float(s0), float(s1), float(s2),
-                   np.array(ks, dtype=float), np.array(al, dtype=float), meas_f, *arr,
-                   float(P), float(w), z_arr, float(xt), *out)
-    return out
+    arr = [_NONE if a is None else np.ascontiguousarray(a, dtype=float)
+           for a in (R, uc_ff, dist, noise)]
+    for name, a in zip(("u_c", "load", "noise"), arr[1:]):
+        if a is not _NONE and a.shape != R.shape:     # the loop reads them unchecked
+            raise ValueError(f"{name} has shape {a.shape}, expected {R.shape}")
+    inputs = (uc_ff is not None, dist is not None, noise is not None)
+    return _run_axis_fast(tuple(tuple(float(v) for v in row) for row in S), float(ts_rg),
+                          mech_f, tuple(float(v) for v in fp), float(s0), float(s1), float(s2),
+                          np.array(ks, dtype=float), np.array(al, dtype=float), meas_f, *arr,
+                          inputs, out is not None, float(P), float(w), z_arr, float(xt),
+                          *(out if out is not None else (_NONE,) * 8))
+
+
+#: The array passed for an absent input or output of the compiled loop (never read).
+_NONE = np.zeros(1)

@@ -154,9 +154,9 @@ def max_error_um(reference: Reference, machine: Machine, plant: Plant = NOMINAL,
                  u_c_V: np.ndarray | None = None) -> np.ndarray:
     """max |R − P| per axis of the run :func:`simulate` makes, (3,) µm.
 
-    The same run, axis after axis (:func:`axis_max_error_um`), each reduced as soon as it
-    is done: only one axis' (N,) outputs exist at a time, where :func:`simulate` keeps
-    eight (N, 3) tables (a one-hour program at 1 kHz: 0.1 GB instead of 0.7 GB).
+    The same run, axis after axis (:func:`axis_max_error_um`), each reduced inside the
+    compiled loop: none of its (N,) outputs is made, where :func:`simulate` keeps eight
+    (N, 3) tables (a one-hour program at 1 kHz: 0.7 GB).
     """
     n = len(reference)
     check_run(reference.sample_period_s, machine, plant)
@@ -194,11 +194,14 @@ def axis_max_error_um(machine: Machine, plant: Plant, j: int, R_mm: np.ndarray,
     -------
     float
     """
-    res = _run_axis(machine, plant, j, R_mm, u_c_V, disturbance_V, None)
-    e = R_mm - res[0]
-    del res
-    # max |e|·1e3 is max |e·1e3| bit for bit (rounding is monotonic), one temporary fewer
-    return float(np.max(np.abs(e, out=e)) * 1e3)
+    # reduced in the compiled loop: none of the run's eight (N,) outputs is made, nor zeros
+    # for the inputs it lacks; max |e|·1e3 is max |e·1e3| bit for bit (rounding is monotonic)
+    ctrl, mech, fric, meas, R, state0 = _axis_args(machine, plant, j, R_mm)
+    noise = (noise_mm(plant, j, R.shape[0]) if plant.axes[j].noise_std_mm != 0.0 else None)
+    return float(kernels.max_error_compiled(
+        ctrl, mech, fric, meas, R, None if u_c_V is None else np.asarray(u_c_V, dtype=float),
+        None if disturbance_V is None else np.asarray(disturbance_V, dtype=float), noise,
+        state0) * 1e3)
 
 
 #: The per-axis outputs of :func:`axis_runs`, in order (fields of :class:`PlantResponse`).
@@ -255,7 +258,18 @@ def _run_axis(machine: Machine, plant: Plant, j: int, R_mm: np.ndarray,
               comp: OnlineCompensator | None) -> tuple:
     """One axis' run (the kernel's outputs, :data:`RESPONSE_FIELDS`) from its (N,) columns;
     the run is checked by the caller (:func:`check_run`)."""
-    n = R_mm.shape[0]
+    ctrl, mech, fric, meas, R, state0 = _axis_args(machine, plant, j, R_mm)
+    n = R.shape[0]
+    uc = np.zeros(n) if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)
+    d = np.zeros(n) if d_V is None else np.ascontiguousarray(d_V, dtype=float)
+    # an online compensator is Python, stepped in the Python loop; else the compiled one
+    run = kernels.run_axis if comp is not None else kernels.run_axis_compiled
+    return run(ctrl, mech, fric, meas, R, uc, d, noise_mm(plant, j, n), comp, state0)
+
+
+def _axis_args(machine: Machine, plant: Plant, j: int, R_mm: np.ndarray) -> tuple:
+    """(ctrl, mech, fric, meas, R, state0) of axis ``j``'s run (:func:`kernels.run_axis`):
+    R contiguous, the state at rest on R(0)."""
     Ts = machine.sample_period_s
     h = Ts / plant.substeps
     n_delay = int(round(plant.output_delay_s / h))
@@ -268,8 +282,4 @@ def _run_axis(machine: Machine, plant: Plant, j: int, R_mm: np.ndarray,
     r0 = float(R[0])
     z0 = ((0.0,) * len(pa.maxwell_slip.stiffness_V_per_rad)
           if pa.maxwell_slip is not None else 0.0)
-    uc = np.zeros(n) if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)
-    d = np.zeros(n) if d_V is None else np.ascontiguousarray(d_V, dtype=float)
-    # an online compensator is Python, stepped in the Python loop; else the compiled one
-    run = kernels.run_axis if comp is not None else kernels.run_axis_compiled
-    return run(ctrl, mech, fric, meas, R, uc, d, noise_mm(plant, j, n), comp, (r0, 0.0, z0, r0))
+    return ctrl, mech, fric, meas, R, (r0, 0.0, z0, r0)

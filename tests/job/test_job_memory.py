@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from postproc.canon import Compensation, Reference
-from postproc.config import load_plant
+from postproc.config import NOMINAL, load_plant
 from postproc.evaluate.figures import ENVELOPE_BINS, envelope, plot_report
 from postproc.plant.simulator import max_error_um, simulate
 
@@ -52,14 +52,18 @@ def test_max_error_is_the_simulation_s_own_max_on_a_noisy_plant(root, mill):
         max_error_um(ref, mill, plant, uc[:-1])
 
 
-def test_max_error_holds_one_axis_where_simulate_holds_the_whole_run(mill):
+def test_max_error_holds_no_output_where_simulate_holds_the_whole_run(mill):
     ref = _reference(60_000)
     simulate(ref, mill)                         # kernels compiled or loaded: not measured
     per_sample_full = _peak_bytes(simulate, ref, mill) / len(ref)
     per_sample_max = _peak_bytes(max_error_um, ref, mill) / len(ref)
+    uc = np.zeros((len(ref), 3))
+    per_sample_max_uc = _peak_bytes(max_error_um, ref, mill, NOMINAL, uc) / len(ref)
     assert per_sample_full > 200                # 9 tables (N, 3) of float64
-    # one axis' eight outputs and its inputs, about 100 bytes a sample
-    assert per_sample_max < 0.5 * per_sample_full
+    # reduced in the loop: only the contiguous copies of one axis' R (and u_c) columns,
+    # 8 bytes a sample each; no output, no zeros for the absent u_c, load and noise
+    assert per_sample_max < 12
+    assert per_sample_max_uc < 20
 
 
 def test_envelope_keeps_every_extreme_and_short_series_as_they_are():

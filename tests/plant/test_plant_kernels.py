@@ -155,3 +155,46 @@ def test_an_online_compensator_runs_the_python_loop(mill):
     assert [o.k for o in online] == [len(ref)] * 3            # stepped once per period
     np.testing.assert_array_equal(online[0].seen, stepped.measured_mm[:, 0])
     assert_same(stepped, simulate(ref, mill, plant, uc))
+
+
+def _all_plants(mill) -> list[Plant]:
+    files = [load_plant(p, mill) for p in PLANT_FILES]
+    return [NOMINAL, *spread_plants(mill), *files,
+            *(v for p in files if p.name in ("backlash_cutting", "lugre_strict")
+              for v in _variants(p))]
+
+
+def test_the_loop_s_own_max_error_is_the_max_of_its_outputs_bit_for_bit(mill):
+    """max_error_compiled (no output written, absent inputs never made) against the max of
+    the eight-output run, on every plant file, the spread's plants and the variants."""
+    from postproc.plant.simulator import max_error_um
+
+    ref = short_reference()
+    uc = feedforward(len(ref), seed=7)
+    plants = _all_plants(mill)
+    assert any(a.noise_std_mm > 0 for p in plants for a in p.axes)
+    assert any(a.disturbance.active for p in plants for a in p.axes)
+    for plant in plants:
+        for u in (None, uc):
+            full = simulate(ref, mill, plant, u).error_um
+            np.testing.assert_array_equal(max_error_um(ref, mill, plant, u),
+                                          np.max(np.abs(full), axis=0), err_msg=plant.name)
+
+
+def test_the_loop_s_max_error_keeps_a_nan_and_refuses_short_inputs(mill):
+    from postproc.plant.simulator import axis_tuples
+
+    ctrl, mech, fric = axis_tuples(mill.axes[0], NOMINAL.axes[0], TS, 1)
+    meas = (0.0, True, False, 10.0, 0.0, 0)
+    R = short_reference().position_mm[:, 0].copy()
+    state0 = (R[0], 0.0, 0.0, R[0])
+    top = kernels.max_error_compiled(ctrl, mech, fric, meas, R, None, None, None, state0)
+    zeros = np.zeros_like(R)
+    P = kernels.run_axis_compiled(ctrl, mech, fric, meas, R, zeros, zeros, zeros, None,
+                                  state0)[0]
+    assert top == np.max(np.abs(R - P)) > 0.0
+    R[400] = np.nan                       # NaN from there on; np.max says NaN
+    assert np.isnan(kernels.max_error_compiled(ctrl, mech, fric, meas, R, None, None, None,
+                                               state0))
+    with pytest.raises(ValueError, match="u_c has shape"):
+        kernels.max_error_compiled(ctrl, mech, fric, meas, R, zeros[1:], None, None, state0)
