@@ -307,30 +307,37 @@ def sample(plan: Plan, t_s: np.ndarray):
     return pos, vel, acc, seg
 
 
-def moving_average(x: np.ndarray, n: int) -> np.ndarray:
+def moving_average(x: np.ndarray, n: int, extra_rows: int = 0) -> np.ndarray:
     """Causal mean of the last ``n`` samples of ``x``, which rests before and after.
 
     Parameters
     ----------
     x : (N, 3) ndarray, starting and ending at rest (first and last rows repeat)
     n : int, window in samples
+    extra_rows : int
+        Zero rows added after the mean (room for the caller's end hold, so that the
+        result is not copied again to make it).
 
     Returns
     -------
-    (N + n - 1, 3) ndarray: ``y[k] = mean(x[k-n+1 .. k])``, x held at its ends.
+    (N + n - 1 + extra_rows, 3) ndarray: ``y[k] = mean(x[k-n+1 .. k])``, x held at its
+    ends, then the zero rows.
     """
     m = len(x)
-    ext = np.concatenate([np.repeat(x[:1], n - 1, axis=0), x, np.repeat(x[-1:], n - 1, axis=0)])
     total = m + n - 1
-    y = np.zeros((total, x.shape[1]))
+    y = np.zeros((total + extra_rows, x.shape[1]))
     # n shifted adds (no running-sum rounding: a rest stays bitwise still), in chunks that
-    # stay in cache.
+    # stay in cache; each chunk's rows of x held at its ends are made for that chunk only
+    # (x with both holds would be another (N, 3) table)
     for c in range(0, total, EVAL_CHUNK):
         e = min(c + EVAL_CHUNK, total)
+        # rows c .. e+n-2 of [x[0] × (n-1), x, x[-1] × (n-1)]
+        idx = np.clip(np.arange(c, e + n - 1) - (n - 1), 0, m - 1)
+        ext = x[idx]
         yc = y[c:e]
         for i in range(n):
-            yc += ext[c + i:e + i]
-    y /= n
+            yc += ext[i:i + e - c]
+    y[:total] /= n
     return y
 
 
@@ -447,22 +454,23 @@ def plan(program: Program, machine: Machine) -> Trajectory:
     # over FILTER_SAMPLES periods (geometry._curvature_step_caps plans for it), costing at
     # most geometry.filter_deviation_mm of path. Causal, so the start stays at rest; the
     # labels follow the window's centre.
-    pos, vel, acc = (moving_average(x, FILTER_SAMPLES) for x in (pos, vel, acc))
-    lag = (FILTER_SAMPLES - 1) // 2
-    seg = seg[np.clip(np.arange(len(pos)) - lag, 0, len(seg) - 1)]
-    t = np.arange(len(pos), dtype=np.float64) * ts
-    move = pl.segments.move[seg]
-    line = np.asarray(program.line, dtype=np.int64)[move]
     # Hold the end point for motion.settle_s: the drives are still settling when the
     # path ends, and the compensation must be able to ramp back to zero within |Δu_c| ≤ Δū.
+    # Each table is filtered into its final size (the hold's rows: the last point, zero
+    # speed and acceleration) and replaces its input at once: one (N, 3) table more at a time.
     n_tail = int(round(machine.motion.settle_s / ts))
-    if n_tail:
-        n = len(t)
-        t = np.arange(n + n_tail) * ts
-        pos = np.concatenate([pos, np.repeat(pos[-1:], n_tail, axis=0)])
-        vel = np.concatenate([vel, np.zeros((n_tail, 3))])
-        acc = np.concatenate([acc, np.zeros((n_tail, 3))])
-        move = np.concatenate([move, np.full(n_tail, -1, np.int64)])
-        line = np.concatenate([line, np.zeros(n_tail, np.int64)])    # no move, no line
+    pos = moving_average(pos, FILTER_SAMPLES, n_tail)
+    n = len(pos) - n_tail
+    pos[n:] = pos[n - 1]
+    vel = moving_average(vel, FILTER_SAMPLES, n_tail)
+    acc = moving_average(acc, FILTER_SAMPLES, n_tail)
+    lag = (FILTER_SAMPLES - 1) // 2
+    seg = seg[np.clip(np.arange(n) - lag, 0, len(seg) - 1)]
+    t = np.arange(n + n_tail, dtype=np.float64) * ts
+    move = np.full(n + n_tail, -1, np.int64)
+    move[:n] = pl.segments.move[seg]
+    del seg
+    line = np.zeros(n + n_tail, np.int64)                       # no move, no line in the hold
+    line[:n] = np.asarray(program.line, dtype=np.int64)[move[:n]]
     return Trajectory(t_s=t, position_mm=pos, velocity_mm_s=vel, acceleration_mm_s2=acc,
                       move_index=move, line=line, sample_period_s=ts, source=program.source)

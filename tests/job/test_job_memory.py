@@ -66,6 +66,31 @@ def test_max_error_holds_no_output_where_simulate_holds_the_whole_run(mill):
     assert per_sample_max_uc < 20
 
 
+def test_the_planner_holds_one_table_more_than_its_trajectory(mill, tmp_path):
+    """plan() filters each (N, 3) table into its final size (the end hold included) and
+    drops its input at once: its peak is the trajectory (96 bytes a sample) and about two
+    (N,) arrays and one table more, where filtering the three together and concatenating
+    the hold after took about 185 bytes a sample."""
+    from postproc.interp.frontend import read_program
+    from postproc.interp.planner import plan
+
+    moves = "".join(f"G1 X{20 * (k % 2)} Y{k % 7} F1500\n" for k in range(400))
+    path = tmp_path / "zigzag.nc"
+    path.write_text(f"G21 G90\nG0 X0 Y0 Z0\n{moves}M2\n")
+    program = read_program(path, mill)
+    plan(program, mill)                               # kernels and caches: not measured
+    tracemalloc.start()
+    try:
+        traj = plan(program, mill)
+        kept, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    n = len(traj.t_s)
+    assert n > 100_000
+    assert kept / n > 90                               # the trajectory's six arrays
+    assert peak / n < 130
+
+
 def test_envelope_keeps_every_extreme_and_short_series_as_they_are():
     t = np.arange(1000) * TS
     y = np.sin(t)
