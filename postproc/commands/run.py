@@ -47,6 +47,25 @@ def give_freed_arrays_back() -> bool:
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
 
 
+def release_freed_memory() -> bool:
+    """Give the free pages inside glibc's heaps back to the system (``malloc_trim``); False
+    where there is no glibc ``malloc_trim``.
+
+    The optimiser's chunks (their references, results and pickles) are each below the mmap
+    threshold, so they live in the heaps, between blocks still in use: freed, their pages
+    stay resident (``benchmarks/memory.py``: the main job's peak came later, at the report,
+    on top of them). It changes no result.
+    """
+    import ctypes
+
+    try:
+        trim = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):          # not glibc
+        return False
+    trim(0)
+    return True
+
+
 def add_job_arguments(p: argparse.ArgumentParser) -> None:
     """The options the main job and ``postproc batch`` share."""
     p.add_argument("--machine", type=Path, required=True, help="machine file (YAML)")
@@ -140,6 +159,7 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
 
         comp = compensate(reference, machine, executor=executor, jobs=jobs, progress=progress,
                           on_idle=idle)
+    release_freed_memory()              # what the optimiser freed, before the spread and report
     t_nmpfp = time.perf_counter() - t0 - t_plan
     spread = machine_spread(comp, machine, executor, baseline)
     report = replace(job_report(comp, machine, program_path, spread),

@@ -157,3 +157,38 @@ def test_freed_arrays_go_back_to_the_system(root):
         return int(proc.stdout)
     assert mapped_mb("dynamic") == 0
     assert mapped_mb("fixed") == 3
+
+
+_TRIMMED = """
+import sys
+import numpy as np
+from postproc.commands.run import give_freed_arrays_back, release_freed_memory
+
+def rss_mb():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 >> 20
+
+give_freed_arrays_back()
+held, kept = [], []
+for i in range(400):             # 400 blocks of 0.4 MB, each below the mmap threshold
+    held.append(np.ones(50_000))
+    kept.append(np.ones(10))     # a small block in use between each two
+del held
+before = rss_mb()
+if sys.argv[1] == "release":
+    assert release_freed_memory()
+print(before - rss_mb())
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc_trim only")
+def test_freed_heap_pages_go_back_to_the_system(root):
+    """Blocks below the mmap threshold live in the heap between blocks still in use:
+    freed, their pages stay resident until release_freed_memory gives them back."""
+    def dropped_mb(mode: str) -> int:
+        proc = subprocess.run([sys.executable, "-c", _TRIMMED, mode], capture_output=True,
+                              text=True, env={**os.environ, "PYTHONPATH": str(root)},
+                              check=True)
+        return int(proc.stdout)
+    assert dropped_mb("keep") < 10
+    assert dropped_mb("release") > 100
