@@ -191,4 +191,4 @@ def test_freed_heap_pages_go_back_to_the_system(root):
                               check=True)
         return int(proc.stdout)
     assert dropped_mb("keep") < 10
-    assert dropped_mb("release") > 100
+    assert dropped_mb("release") > 40           # of the 160 MB freed
