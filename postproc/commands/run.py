@@ -117,8 +117,8 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     from dataclasses import replace
 
     from postproc.config import load_machine
-    from postproc.evaluate.report import job_report, preload
-    from postproc.evaluate.spread import machine_spread, spread_baseline
+    from postproc.evaluate.report import Report, job_report, preload
+    from postproc.evaluate.spread import finish_spread, spread_baseline, start_spread
     from postproc.job import program_reference
     from postproc.nmpfp.compensate import compensate
     from postproc.outputs import check_writers
@@ -161,26 +161,53 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
                           on_idle=idle)
     release_freed_memory()              # what the optimiser freed, before the spread and report
     t_nmpfp = time.perf_counter() - t0 - t_plan
-    spread = machine_spread(comp, machine, executor, baseline)
-    report = replace(job_report(comp, machine, program_path, spread),
-                     compute_time_s={"front_end_and_planner": round(t_plan, 3),
-                                     "nmpfp": round(t_nmpfp, 3),
-                                     "spread": round(time.perf_counter() - t0 - t_plan
-                                                     - t_nmpfp, 3)})
+    # queued before the spread's runs: the figure is drawn while they and the report run
+    png = None if no_plot else figure_in_worker(comp, executor)
+    runs = start_spread(comp, machine, executor, baseline)
+    # this process' share while the workers run the spread: the report's errors, then the
+    # writers' tables (write_job_outputs), and only then the spread's results
+    report = job_report(comp, machine, program_path)
 
-    return write_job_outputs(comp, machine, writers, out_dir, program_path, report,
-                             inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0)
+    def finished() -> Report:
+        t_spread = time.perf_counter()
+        return replace(report, spread=finish_spread(runs),
+                       compute_time_s={"front_end_and_planner": round(t_plan, 3),
+                                       "nmpfp": round(t_nmpfp, 3),
+                                       "report_and_tables": round(t_spread - t0 - t_plan
+                                                                  - t_nmpfp, 3),
+                                       "spread_wait": round(time.perf_counter() - t_spread,
+                                                            3)})
+
+    return write_job_outputs(comp, machine, writers, out_dir, program_path, finished,
+                             inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0,
+                             png=png)
+
+
+def figure_in_worker(comp, executor):
+    """The future of the report figure's PNG, drawn by a local worker; None: draw it here.
+
+    Only by a pool whose workers start with matplotlib imported (``LocalPool.plots_loaded``:
+    a ``postproc serve`` child's, a later job's in one process): a worker that must first
+    import it would finish later than this process does (it imports it meanwhile).
+    """
+    if not getattr(executor, "plots_loaded", False):
+        return None
+    from postproc.evaluate.figures import render_report, report_figure
+
+    return executor.submit(render_report, report_figure(comp))
 
 
 def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path, report, *,
                       inputs: list, no_plot: bool, quiet: bool, t0: float,
-                      extra: tuple = ()) -> str:
+                      extra: tuple = (), png=None) -> str:
     """Write the writers' files, the report and its figure as one set; the summary text.
 
     The one way the main job and ``refine`` write their outputs (``outputs.write_outputs``
     with the report's producer); ``t0`` is the command's start (``time.perf_counter()``)
     for the total time in the summary; ``inputs`` are refused as output paths; ``extra``
-    further producers of the same set (refine's history).
+    further producers of the same set (refine's history); ``png`` the figure's future
+    (:func:`figure_in_worker`), else it is drawn here. ``report`` is the Report, or a
+    callable that finishes it, called once, after the writers have written their files.
     """
     from dataclasses import replace
 
@@ -190,20 +217,30 @@ def write_job_outputs(comp, machine, writers, out_dir: Path, program_path: Path,
     from postproc.outputs import write_outputs
 
     stem = program_path.stem
+    made = []
+
+    def final():
+        if not made:
+            made.append(report() if callable(report) else report)
+        return made[0]
 
     def figure(folder: Path) -> list[Path]:
-        plot_report(comp, folder / f"{stem}.report.png")
-        return [folder / f"{stem}.report.png"]
+        path = folder / f"{stem}.report.png"
+        if png is None:
+            plot_report(comp, path)
+        else:
+            path.write_bytes(png.result())
+        return [path]
 
     written = write_outputs(comp, machine, writers, out_dir, stem, program_path,
-                            extra=[report_producer(report, f"{stem}.report",
+                            extra=[report_producer(final, f"{stem}.report",
                                                    None if no_plot else figure),
                                    *extra],
                             inputs=inputs)
     if quiet:
         return ""
-    total = dict(report.compute_time_s, total=round(time.perf_counter() - t0, 3))
-    return (format_report(replace(report, compute_time_s=total), "text")
+    total = dict(final().compute_time_s, total=round(time.perf_counter() - t0, 3))
+    return (format_report(replace(final(), compute_time_s=total), "text")
             + "".join(f"wrote {p}\n" for p in written))
 
 
