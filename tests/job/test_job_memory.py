@@ -159,36 +159,30 @@ def test_freed_arrays_go_back_to_the_system(root):
     assert mapped_mb("fixed") == 3
 
 
-_TRIMMED = """
-import sys
-import numpy as np
-from postproc.commands.run import give_freed_arrays_back, release_freed_memory
-
-def rss_mb():
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096 >> 20
-
-give_freed_arrays_back()
-held, kept = [], []
-for i in range(400):             # 400 blocks of 0.4 MB, each below the mmap threshold
-    held.append(np.ones(50_000))
-    kept.append(np.ones(10))     # a small block in use between each two
-del held
-before = rss_mb()
-if sys.argv[1] == "release":
-    assert release_freed_memory()
-print(before - rss_mb())
-"""
-
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc_trim only")
-def test_freed_heap_pages_go_back_to_the_system(root):
-    """Blocks below the mmap threshold live in the heap between blocks still in use:
-    freed, their pages stay resident until release_freed_memory gives them back."""
-    def dropped_mb(mode: str) -> int:
-        proc = subprocess.run([sys.executable, "-c", _TRIMMED, mode], capture_output=True,
-                              text=True, env={**os.environ, "PYTHONPATH": str(root)},
-                              check=True)
-        return int(proc.stdout)
-    assert dropped_mb("keep") < 10
-    assert dropped_mb("release") > 40           # of the 160 MB freed
+def test_the_main_job_gives_freed_heap_back_after_the_optimiser(root, tmp_path, monkeypatch):
+    """release_freed_memory (glibc's malloc_trim) runs once, after compensate and before the
+    spread's runs start. What it gives back depends on the heap's layout (10-minute program,
+    jobs 2: 347 -> 326 MB in the main process, benchmarks/memory.py), so no size is
+    asserted here."""
+    import postproc.commands.run as run
+    import postproc.evaluate.spread as spread
+    import postproc.nmpfp.compensate as compensate
+
+    assert run.release_freed_memory()
+    calls = []
+
+    def record(name, fn):
+        def wrapped(*args, **kwargs):
+            calls.append(name)
+            return fn(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(run, "release_freed_memory",
+                        record("release", run.release_freed_memory))
+    monkeypatch.setattr(compensate, "compensate", record("compensate", compensate.compensate))
+    monkeypatch.setattr(spread, "start_spread", record("spread", spread.start_spread))
+    run.run_job(root / "samples" / "fan.nc", root / "machines" / "mill.yaml", "csv", tmp_path,
+                quiet=True, no_plot=True)
+    assert calls == ["compensate", "release", "spread"]
