@@ -496,3 +496,7 @@ def test_moving_average_matches_the_obvious_sum():
     assert fast.shape == (len(x) + n - 1, 3)
     np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-11)
     np.testing.assert_allclose(fast[0], x[0], rtol=0, atol=1e-12)   # at rest: to one ulp
+    # room for the end hold: the same rows bit for bit, then zeros
+    held = moving_average(x, n, 7)
+    np.testing.assert_array_equal(held[:len(fast)], fast)
+    assert held.shape == (len(fast) + 7, 3) and not held[len(fast):].any()
