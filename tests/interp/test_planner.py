@@ -486,7 +486,7 @@ def test_sample_equals_evaluate(program):
 
 def test_moving_average_matches_the_obvious_sum():
     rng = np.random.default_rng(7)
-    x = np.cumsum(rng.normal(size=(5000, 3)), axis=0) + 40.0
+    x = np.cumsum(rng.normal(size=(40_000, 3)), axis=0) + 40.0    # three chunks of the filter
     x[:3] = x[0]
     x[-3:] = x[-1]
     n = FILTER_SAMPLES
