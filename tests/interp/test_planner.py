@@ -486,7 +486,7 @@ def test_sample_equals_evaluate(program):
 
 def test_moving_average_matches_the_obvious_sum():
     rng = np.random.default_rng(7)
-    x = np.cumsum(rng.normal(size=(5000, 3)), axis=0) + 40.0
+    x = np.cumsum(rng.normal(size=(40_000, 3)), axis=0) + 40.0    # three chunks of the filter
     x[:3] = x[0]
     x[-3:] = x[-1]
     n = FILTER_SAMPLES
@@ -496,3 +496,7 @@ def test_moving_average_matches_the_obvious_sum():
     assert fast.shape == (len(x) + n - 1, 3)
     np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-11)
     np.testing.assert_allclose(fast[0], x[0], rtol=0, atol=1e-12)   # at rest: to one ulp
+    # room for the end hold: the same rows bit for bit, then zeros
+    held = moving_average(x, n, 7)
+    np.testing.assert_array_equal(held[:len(fast)], fast)
+    assert held.shape == (len(fast) + 7, 3) and not held[len(fast):].any()

@@ -66,6 +66,31 @@ def test_max_error_holds_no_output_where_simulate_holds_the_whole_run(mill):
     assert per_sample_max_uc < 20
 
 
+def test_the_planner_holds_one_table_more_than_its_trajectory(mill, tmp_path):
+    """plan() filters each (N, 3) table into its final size (the end hold included) and
+    drops its input at once: its peak is the trajectory (96 bytes a sample) and about two
+    (N,) arrays and one table more, where filtering the three together and concatenating
+    the hold after took about 185 bytes a sample."""
+    from postproc.interp.frontend import read_program
+    from postproc.interp.planner import plan
+
+    moves = "".join(f"G1 X{20 * (k % 2)} Y{k % 7} F1500\n" for k in range(400))
+    path = tmp_path / "zigzag.nc"
+    path.write_text(f"G21 G90\nG0 X0 Y0 Z0\n{moves}M2\n")
+    program = read_program(path, mill)
+    plan(program, mill)                               # kernels and caches: not measured
+    tracemalloc.start()
+    try:
+        traj = plan(program, mill)
+        kept, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    n = len(traj.t_s)
+    assert n > 100_000
+    assert kept / n > 90                               # the trajectory's six arrays
+    assert peak / n < 130
+
+
 def test_envelope_keeps_every_extreme_and_short_series_as_they_are():
     t = np.arange(1000) * TS
     y = np.sin(t)
@@ -132,3 +157,32 @@ def test_freed_arrays_go_back_to_the_system(root):
         return int(proc.stdout)
     assert mapped_mb("dynamic") == 0
     assert mapped_mb("fixed") == 3
+
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc_trim only")
+def test_the_main_job_gives_freed_heap_back_after_the_optimiser(root, tmp_path, monkeypatch):
+    """release_freed_memory (glibc's malloc_trim) runs once, after compensate and before the
+    spread's runs start. What it gives back depends on the heap's layout (10-minute program,
+    jobs 2: 347 -> 326 MB in the main process, benchmarks/memory.py), so no size is
+    asserted here."""
+    import postproc.commands.run as run
+    import postproc.evaluate.spread as spread
+    import postproc.nmpfp.compensate as compensate
+
+    assert run.release_freed_memory()
+    calls = []
+
+    def record(name, fn):
+        def wrapped(*args, **kwargs):
+            calls.append(name)
+            return fn(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(run, "release_freed_memory",
+                        record("release", run.release_freed_memory))
+    monkeypatch.setattr(compensate, "compensate", record("compensate", compensate.compensate))
+    monkeypatch.setattr(spread, "start_spread", record("spread", spread.start_spread))
+    run.run_job(root / "samples" / "fan.nc", root / "machines" / "mill.yaml", "csv", tmp_path,
+                quiet=True, no_plot=True)
+    assert calls == ["compensate", "release", "spread"]
