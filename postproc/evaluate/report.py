@@ -267,11 +267,15 @@ def job_report(comp, machine, program_path: Path, spread: Spread | None = None) 
                                  contour_errors_of_tracking_um(ref.position_mm, errors.values())):
         methods[name] = MethodErrors.of_tracking(err, contour_summary(c_um))
         del c_um                        # before the next one is made
-    du = np.diff(comp.u_c_V, axis=0)
+    def max_abs_du(j: int) -> float:
+        # per column: the (N, 3) table of differences would be 89 MB on a one-hour program
+        u = comp.u_c_V[:, j]
+        return float(np.max(np.abs(np.diff(u)))) if len(u) > 1 else 0.0
+
     return Report(
         input=Path(program_path).name, machine=machine.name, plant="nominal",
         duration_s=round(float(ref.t_s[-1]), 6), samples=len(ref), methods=methods,
         compensation={a: {"max_abs_u_c_V": float(np.max(np.abs(comp.u_c_V[:, j]))),
-                          "max_abs_du_c_V": float(np.max(np.abs(du[:, j]))) if len(du) else 0.0}
+                          "max_abs_du_c_V": max_abs_du(j)}
                       for j, a in enumerate(AXES)},
         solver=dict(comp.stats), spread=spread)
