@@ -66,6 +66,14 @@ def release_freed_memory() -> bool:
     return True
 
 
+#: Programs longer than this (samples; 1 M is 16.7 minutes at 1 kHz) make their report after
+#: the spread, not beside it: the report's contour error and the workers' spread runs then
+#: peak one after the other. Beside it, the one-hour program's whole job (main process and
+#: workers) peaked at 1144 MB of PSS, after it at 937 MB (benchmarks/memory.py --hour);
+#: shorter programs are far from 1 GB and keep the shorter tail.
+REPORT_BESIDE_SPREAD_MAX_SAMPLES = 1_000_000
+
+
 def add_job_arguments(p: argparse.ArgumentParser) -> None:
     """The options the main job and ``postproc batch`` share."""
     p.add_argument("--machine", type=Path, required=True, help="machine file (YAML)")
@@ -164,19 +172,26 @@ def run_job(program_path: Path, machine_path: Path, writers_text: str | None,
     # queued before the spread's runs: the figure is drawn while they and the report run
     png = None if no_plot else figure_in_worker(comp, executor)
     runs = start_spread(comp, machine, executor, baseline)
-    # this process' share while the workers run the spread: the report's errors, then the
-    # writers' tables (write_job_outputs), and only then the spread's results
+    waited = []                 # (the spread, seconds waited for it)
+    if len(comp.reference) > REPORT_BESIDE_SPREAD_MAX_SAMPLES:
+        t_wait = time.perf_counter()
+        waited.append((finish_spread(runs), time.perf_counter() - t_wait))
+    # otherwise this process' share while the workers run the spread: the report's errors,
+    # then the writers' tables (write_job_outputs), and only then the spread's results
     report = job_report(comp, machine, program_path)
 
     def finished() -> Report:
-        t_spread = time.perf_counter()
-        return replace(report, spread=finish_spread(runs),
+        if not waited:
+            t_wait = time.perf_counter()
+            waited.append((finish_spread(runs), time.perf_counter() - t_wait))
+        spread, t_spread = waited[0]
+        return replace(report, spread=spread,
                        compute_time_s={"front_end_and_planner": round(t_plan, 3),
                                        "nmpfp": round(t_nmpfp, 3),
-                                       "report_and_tables": round(t_spread - t0 - t_plan
-                                                                  - t_nmpfp, 3),
-                                       "spread_wait": round(time.perf_counter() - t_spread,
-                                                            3)})
+                                       "report_and_tables": round(time.perf_counter() - t0
+                                                                  - t_plan - t_nmpfp
+                                                                  - t_spread, 3),
+                                       "spread_wait": round(t_spread, 3)})
 
     return write_job_outputs(comp, machine, writers, out_dir, program_path, finished,
                              inputs=[machine_path], no_plot=no_plot, quiet=quiet, t0=t0,
