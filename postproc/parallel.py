@@ -22,6 +22,7 @@ from typing import Iterator
 
 from postproc.errors import InputError
 
+
 class LocalPool(cf.ProcessPoolExecutor):
     """The local process pool; ``plots_loaded``: its workers start with matplotlib imported.
 
