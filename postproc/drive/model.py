@@ -265,10 +265,7 @@ def simulate_axis_position(model: AxisModel, R_mm: np.ndarray, u_c_V: np.ndarray
 def _axis_inputs(model: AxisModel, R_mm, u_c_V, friction: bool, x0):
     """(R, u_c or None, x0, friction tuple or None) of a run of :func:`simulate_axis`."""
     R = np.ascontiguousarray(R_mm, dtype=float)
-    n = R.shape[0]
-    uc = None if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)
-    if uc is not None and uc.shape != (n,):
-        raise ValueError(f"u_c_V has shape {uc.shape}, expected ({n},)")
+    uc = None if u_c_V is None else np.ascontiguousarray(u_c_V, dtype=float)  # checked by step
     x = initial_state(R[0]) if x0 is None else np.asarray(x0, dtype=float)
     return R, uc, x, model.friction_tuple if friction else None
 

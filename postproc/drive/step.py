@@ -273,7 +273,7 @@ def _run_inputs(M, fp, R, uc, x0):
     if uc is not None:
         uc = np.ascontiguousarray(uc, dtype=float)
         if uc.shape != R.shape:
-            raise ValueError(f"u_c has shape {uc.shape}, expected {R.shape}")
+            raise ValueError(f"u_c_V has shape {uc.shape}, expected {R.shape}")
     fpa = _NO_FRICTION if fp is None else np.asarray(fp, dtype=float)
     x = np.asarray(x0, dtype=float) if fp is None else at_rest_state(M, fpa, x0)
     return R, uc, fpa, x
